@@ -1,0 +1,29 @@
+//! lanecast-data: the highway simulator, the highD and NGSIM readers, vehicle-group
+//! samples (CS-LSTM protocol) with per-step intention labels, the train/val/test split
+//! and the binary sample cache.
+//!
+//! Every crate of lanecast shares the conventions of ARCHITECTURE.md: positions in metres
+//! in the target-at-T frame (x driving direction, y positive to the left), node order
+//! [`slots`], intention classes [`labels`], vehicle class [`VehicleClass`].
+
+pub mod cache;
+mod csvutil;
+pub mod error;
+pub mod highd;
+pub mod labels;
+pub mod ngsim;
+pub mod samples;
+pub mod sim;
+pub mod slots;
+pub mod split;
+pub mod track;
+
+pub use cache::{CacheHeader, CacheWriter, SampleCache, SampleCacheReader};
+pub use error::DataError;
+pub use labels::{LabelConfig, Lateral, Longitudinal};
+pub use samples::{extract_samples, Sample, SampleConfig, FEATURES, N_NODES};
+pub use split::Split;
+pub use track::{Recording, Track, TrackPoint, VehicleClass};
+
+/// Result type of this crate.
+pub type Result<T, E = DataError> = std::result::Result<T, E>;

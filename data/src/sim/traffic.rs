@@ -1,0 +1,382 @@
+//! One carriageway: vehicles, per-lane order, car following, lane changes, in- and outflow.
+
+use rand::rngs::StdRng;
+use rand::Rng;
+use rand_distr::{Distribution, Exp, StandardNormal};
+
+use super::driver::{sample_vehicle, Driver, VehicleSpec};
+use super::idm::{follow, follow_acc, free, MAX_BRAKE};
+use super::mobil::{evaluate, Change, MobilParams};
+use super::road::Road;
+use crate::track::VehicleClass;
+
+/// Seconds between two MOBIL decisions of one driver.
+const DECISION_PERIOD_S: f32 = 1.0;
+/// No new lane change this long after one ended, s.
+const COOLDOWN_S: f32 = 3.0;
+/// Speed of vehicles entering from the on-ramp, m/s.
+const RAMP_SPEED: f32 = 22.0;
+
+/// A simulated vehicle.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    pub spec: VehicleSpec,
+    /// Centre along the road, m.
+    pub s: f32,
+    pub v: f32,
+    pub a: f32,
+    /// Lane followed for car following (the target lane during a change).
+    pub lane: usize,
+    /// Lane being left during a change.
+    pub from_lane: Option<usize>,
+    /// Lateral position in lanes from the left (fractional during a change).
+    pub lat: f32,
+    /// Lateral speed in lanes per second (positive to the right).
+    pub lat_v: f32,
+    progress: f32,
+    noise: f32,
+    since_change: f32,
+    phase: u32,
+    /// Recorded id (0 until the vehicle enters the observed section).
+    pub id: u32,
+    /// Correlated measurement error (longitudinal, lateral), m.
+    pub error: (f32, f32),
+}
+
+/// Traffic demand of one carriageway.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Demand {
+    /// Vehicles per hour per main lane.
+    pub flow: f32,
+    /// Vehicles per hour entering from the on-ramp.
+    pub ramp_flow: f32,
+    pub truck_share: f32,
+}
+
+/// Poisson arrivals of one lane's entry: vehicles waiting to enter.
+#[derive(Debug, Clone, Copy, Default)]
+struct Arrival {
+    next: f64,
+    pending: u32,
+    spec: Option<VehicleSpec>,
+}
+
+/// The vehicles of one carriageway.
+#[derive(Debug)]
+pub struct Traffic {
+    pub road: Road,
+    pub vehicles: Vec<Vehicle>,
+    demand: Demand,
+    lanes: Vec<Vec<usize>>,
+    arrivals: Vec<Arrival>,
+    mobil: MobilParams,
+    step_count: u32,
+    /// Times the anti-overlap guard had to act (should stay 0).
+    pub guard_hits: u64,
+}
+
+impl Traffic {
+    pub fn new(road: Road, demand: Demand, rng: &mut StdRng) -> Self {
+        let mut t = Self {
+            road,
+            vehicles: Vec::new(),
+            demand,
+            lanes: vec![Vec::new(); road.all_lanes()],
+            arrivals: vec![Arrival::default(); road.all_lanes()],
+            mobil: MobilParams::default(),
+            step_count: 0,
+            guard_hits: 0,
+        };
+        for lane in 0..road.all_lanes() {
+            t.arrivals[lane].next = t.inter_arrival(lane, rng);
+        }
+        t
+    }
+
+    /// Advances by `dt` seconds at simulation time `time`.
+    pub fn step(&mut self, time: f64, dt: f32, rng: &mut StdRng) {
+        self.rebuild_lanes();
+        self.guard();
+        let accel: Vec<f32> = (0..self.vehicles.len()).map(|i| self.acceleration(i)).collect();
+        let period = (DECISION_PERIOD_S / dt).round().max(1.0) as u32;
+        for i in 0..self.vehicles.len() {
+            let due = (self.step_count + self.vehicles[i].phase) % period == 0;
+            if due {
+                self.consider_lane_change(i, &accel);
+            }
+        }
+        for (i, a) in accel.into_iter().enumerate() {
+            self.integrate(i, a, dt, rng);
+        }
+        self.vehicles.retain(|v| v.s < self.road.length);
+        self.spawn(time, rng);
+        self.step_count += 1;
+    }
+
+    fn rebuild_lanes(&mut self) {
+        for l in &mut self.lanes {
+            l.clear();
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            self.lanes[v.lane].push(i);
+            if let Some(f) = v.from_lane {
+                self.lanes[f].push(i);
+            }
+        }
+        let vs = &self.vehicles;
+        for l in &mut self.lanes {
+            l.sort_by(|&a, &b| vs[a].s.total_cmp(&vs[b].s).then(a.cmp(&b)));
+        }
+    }
+
+    /// Keeps boxes apart if integration ever lets a follower reach its leader.
+    fn guard(&mut self) {
+        for lane in 0..self.lanes.len() {
+            for k in (1..self.lanes[lane].len()).rev() {
+                let (f, l) = (self.lanes[lane][k - 1], self.lanes[lane][k]);
+                let limit = self.vehicles[l].s
+                    - (self.vehicles[l].spec.length + self.vehicles[f].spec.length) / 2.0
+                    - 0.5;
+                if self.vehicles[f].s > limit {
+                    self.guard_hits += 1;
+                    self.vehicles[f].s = limit;
+                    self.vehicles[f].v = self.vehicles[f].v.min(self.vehicles[l].v);
+                }
+            }
+        }
+    }
+
+    /// Nearest vehicle ahead of `s` in `lane`, and nearest at or behind it (excluding `me`).
+    fn neighbours(&self, lane: usize, s: f32, me: usize) -> (Option<usize>, Option<usize>) {
+        let list = &self.lanes[lane];
+        let split = list.partition_point(|&j| self.vehicles[j].s <= s);
+        let ahead = list[split..].iter().copied().find(|&j| j != me);
+        let behind = list[..split].iter().rev().copied().find(|&j| j != me);
+        (ahead, behind)
+    }
+
+    fn gap(&self, follower: usize, leader: usize) -> f32 {
+        let (f, l) = (&self.vehicles[follower], &self.vehicles[leader]);
+        l.s - f.s - (l.spec.length + f.spec.length) / 2.0
+    }
+
+    /// IDM acceleration of `i` behind `leader` (or free), with the ramp's end as a wall.
+    fn accel_behind(&self, i: usize, leader: Option<usize>, lane: usize) -> f32 {
+        let me = &self.vehicles[i];
+        let d = &me.spec.driver;
+        let mut a = match leader {
+            Some(l) => {
+                let leader = &self.vehicles[l];
+                follow_acc(d, me.v, self.gap(i, l), leader.v, leader.a)
+            }
+            None => free(d, me.v),
+        };
+        if lane == self.road.ramp_lane() {
+            // Drivers keep merging speed and brake late for the end of the acceleration lane.
+            let late = Driver {
+                time_gap: 0.2,
+                b_comf: 3.0,
+                s0: 1.0,
+                ..*d
+            };
+            let wall = self.road.ramp.1 - me.s - me.spec.length / 2.0;
+            a = a.min(follow(&late, me.v, wall, me.v));
+        }
+        a
+    }
+
+    fn acceleration(&self, i: usize) -> f32 {
+        let me = &self.vehicles[i];
+        let mut a = self.accel_behind(i, self.neighbours(me.lane, me.s, i).0, me.lane);
+        if let Some(from) = me.from_lane {
+            let leader = self.neighbours(from, me.s, i).0;
+            a = a.min(self.accel_behind(i, leader, usize::MAX));
+        } else if me.lane == self.road.ramp_lane() && me.lane > 0 {
+            // Merging drivers match the speed of the lane they are about to enter.
+            let leader = self.neighbours(me.lane - 1, me.s, i).0;
+            a = a.min(self.accel_behind(i, leader, usize::MAX));
+        }
+        a
+    }
+
+    fn lane_allowed(&self, v: &Vehicle, lane: usize) -> bool {
+        let trucks_banned = v.spec.class == VehicleClass::Truck && self.road.lanes >= 3;
+        lane < self.road.lanes && !(trucks_banned && lane == 0)
+    }
+
+    fn consider_lane_change(&mut self, i: usize, accel: &[f32]) {
+        let me = &self.vehicles[i];
+        if me.from_lane.is_some() || me.since_change < COOLDOWN_S {
+            return;
+        }
+        let lane = me.lane;
+        let mut targets = Vec::with_capacity(2);
+        if lane > 0 && self.lane_allowed(me, lane - 1) {
+            targets.push(lane - 1);
+        }
+        if lane + 1 < self.road.lanes {
+            targets.push(lane + 1);
+        }
+        let best = targets
+            .into_iter()
+            .filter_map(|t| self.change_incentive(i, t, accel).map(|g| (g, t)))
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((_, target)) = best {
+            self.commit_change(i, target);
+        }
+    }
+
+    fn change_incentive(&self, i: usize, target: usize, accel: &[f32]) -> Option<f32> {
+        let me = &self.vehicles[i];
+        let (new_leader, new_follower) = self.neighbours(target, me.s, i);
+        let (_, old_follower) = self.neighbours(me.lane, me.s, i);
+        let (old_leader, _) = self.neighbours(me.lane, me.s, i);
+        let follower_accel = |f: Option<usize>, leader: Option<usize>, lane: usize| {
+            f.map_or(0.0, |f| self.accel_behind(f, leader, lane))
+        };
+        let on_ramp = me.lane == self.road.ramp_lane();
+        let change = Change {
+            to_left: target < me.lane,
+            own_now: accel[i],
+            own_after: self.accel_behind(i, new_leader, target),
+            new_follower_now: new_follower.map_or(0.0, |f| accel[f]),
+            new_follower_after: follower_accel(new_follower, Some(i), target),
+            old_follower_now: old_follower.map_or(0.0, |f| accel[f]),
+            old_follower_after: follower_accel(old_follower, old_leader, me.lane),
+            gap_front: new_leader.map_or(f32::INFINITY, |l| self.gap(i, l)),
+            gap_back: new_follower.map_or(f32::INFINITY, |f| self.gap(f, i)),
+            urgency: if on_ramp { 2.0 + 3.0 * self.ramp_progress(me.s) } else { 0.0 },
+        };
+        evaluate(&change, me.spec.driver.politeness, &self.mobil)
+    }
+
+    /// 0 at the start of the acceleration lane, 1 at its end.
+    fn ramp_progress(&self, s: f32) -> f32 {
+        let (a, b) = self.road.ramp;
+        ((s - a) / (b - a)).clamp(0.0, 1.0)
+    }
+
+    fn commit_change(&mut self, i: usize, target: usize) {
+        let v = &mut self.vehicles[i];
+        v.from_lane = Some(v.lane);
+        v.lane = target;
+        v.progress = 0.0;
+        let s = v.s;
+        let list = &mut self.lanes[target];
+        let vs = &self.vehicles;
+        let at = list.partition_point(|&j| vs[j].s < s || (vs[j].s == s && j < i));
+        list.insert(at, i);
+    }
+
+    fn integrate(&mut self, i: usize, a: f32, dt: f32, rng: &mut StdRng) {
+        let v = &mut self.vehicles[i];
+        let rho = (-dt).exp();
+        let n: f32 = StandardNormal.sample(rng);
+        v.noise = rho * v.noise + (1.0 - rho * rho).sqrt() * v.spec.driver.noise * n;
+        let a = (a + v.noise).clamp(-MAX_BRAKE, v.spec.driver.a_max.max(a));
+        let speed = (v.v + a * dt).max(0.0);
+        v.s += if speed > 0.0 {
+            v.v * dt + 0.5 * a * dt * dt
+        } else {
+            0.5 * v.v * v.v / (-a).max(1e-3)
+        }
+        .max(0.0);
+        v.a = if speed > 0.0 { a } else { -v.v / dt };
+        v.v = speed;
+        v.since_change += dt;
+        if let Some(from) = v.from_lane {
+            v.progress = (v.progress + dt / v.spec.driver.lane_change_s).min(1.0);
+            let (p, delta) = (v.progress, v.lane as f32 - from as f32);
+            v.lat = from as f32 + delta * p * p * (3.0 - 2.0 * p);
+            v.lat_v = delta * 6.0 * p * (1.0 - p) / v.spec.driver.lane_change_s;
+            if v.progress >= 1.0 {
+                v.from_lane = None;
+                v.lat = v.lane as f32;
+                v.lat_v = 0.0;
+                v.since_change = 0.0;
+            }
+        }
+    }
+
+    fn inter_arrival(&self, lane: usize, rng: &mut StdRng) -> f64 {
+        let per_hour = if lane == self.road.ramp_lane() {
+            self.demand.ramp_flow
+        } else {
+            self.demand.flow
+        };
+        let rate = f64::from(per_hour.max(1e-3)) / 3600.0;
+        Exp::new(rate).map_or(f64::INFINITY, |e| e.sample(rng))
+    }
+
+    fn spawn(&mut self, time: f64, rng: &mut StdRng) {
+        for lane in 0..self.road.all_lanes() {
+            while self.arrivals[lane].next <= time {
+                self.arrivals[lane].pending = (self.arrivals[lane].pending + 1).min(50);
+                self.arrivals[lane].next += self.inter_arrival(lane, rng);
+            }
+            if self.arrivals[lane].pending == 0 {
+                continue;
+            }
+            // The waiting vehicle keeps its draw, so long trucks are not filtered out.
+            let spec = match self.arrivals[lane].spec {
+                Some(spec) => spec,
+                None => {
+                    let trucks_here = lane > 0 || self.road.lanes == 1;
+                    let truck = trucks_here && rng.random::<f32>() < self.demand.truck_share;
+                    sample_vehicle(rng, truck)
+                }
+            };
+            if self.try_insert(lane, spec, rng) {
+                self.arrivals[lane].pending -= 1;
+                self.arrivals[lane].spec = None;
+            } else {
+                self.arrivals[lane].spec = Some(spec);
+            }
+        }
+    }
+
+    fn try_insert(&mut self, lane: usize, spec: VehicleSpec, rng: &mut StdRng) -> bool {
+        let s = if lane == self.road.ramp_lane() { self.road.ramp.0 } else { 0.0 } + spec.length / 2.0;
+        let last = self
+            .vehicles
+            .iter()
+            .filter(|v| v.lane == lane || v.from_lane == Some(lane))
+            .min_by(|a, b| a.s.total_cmp(&b.s));
+        let start_v = if lane == self.road.ramp_lane() { RAMP_SPEED } else { spec.driver.v0 };
+        // Wait for a gap that allows at least the leader's speed: greedy slow insertions
+        // would jam the entrance and cap the inflow far below the demand.
+        let needed = last.map_or(3.0, |l| (0.9 * l.v.min(start_v)).max(3.0));
+        let v = match last {
+            None => start_v,
+            Some(l) => {
+                let gap = l.s - s - (l.spec.length + spec.length) / 2.0;
+                let fit = (gap - spec.driver.s0) / (0.7 * spec.driver.time_gap);
+                // Enter as fast as the gap allows, but not far faster than a close leader.
+                let close_cap = if gap < 60.0 { l.v + 0.1 * gap } else { f32::INFINITY };
+                start_v.min(fit).min(close_cap)
+            }
+        };
+        if v < needed {
+            return false;
+        }
+        let phase = rng.random_range(0..1000);
+        let l = lane as f32;
+        self.vehicles.push(Vehicle {
+            spec,
+            s,
+            v,
+            a: 0.0,
+            lane,
+            from_lane: None,
+            lat: l,
+            lat_v: 0.0,
+            progress: 0.0,
+            noise: 0.0,
+            since_change: COOLDOWN_S,
+            phase,
+            id: 0,
+            error: (0.0, 0.0),
+        });
+        true
+    }
+}
