@@ -8,10 +8,9 @@ use lanecast_data::samples::Balance;
 use lanecast_data::{extract_samples, highd, ngsim, CacheWriter, Lateral, Longitudinal, SampleConfig, Split};
 
 #[derive(Debug, clap::Args)]
-#[group(id = "input", required = true, multiple = false, args = ["highd", "ngsim"])]
 pub struct Args {
     /// Directory with highD recordings (NN_tracks.csv, NN_tracksMeta.csv, NN_recordingMeta.csv).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "ngsim", required_unless_present = "ngsim")]
     highd: Option<PathBuf>,
     /// NGSIM trajectory CSV (US-101 / I-80 layout).
     #[arg(long)]
@@ -25,10 +24,7 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let cfg = SampleConfig {
-        stride: args.stride.max(1),
-        ..SampleConfig::default()
-    };
+    let cfg = SampleConfig { stride: args.stride.max(1), ..SampleConfig::default() };
     let start = Instant::now();
     let recordings = match (&args.highd, &args.ngsim) {
         (Some(dir), _) => highd::read_dir(dir, cfg.dt)?,
@@ -37,8 +33,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let read_s = start.elapsed().as_secs_f64();
     let rows: u64 = recordings.iter().map(|r| r.source_rows).sum();
-    let mut writer = CacheWriter::create(&args.out, &cfg)
-        .with_context(|| format!("creating {}", args.out.display()))?;
+    let mut writer =
+        CacheWriter::create(&args.out, &cfg).with_context(|| format!("creating {}", args.out.display()))?;
     let mut balance = Balance::default();
     for rec in &recordings {
         for sample in extract_samples(rec, &cfg) {
@@ -59,10 +55,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.out.display()
     );
     print_balance(&balance);
-    println!(
-        "throughput: {:.0} rows/s end to end ({total_s:.2} s)",
-        rows as f64 / total_s.max(1e-9)
-    );
+    println!("throughput: {:.0} rows/s end to end ({total_s:.2} s)", rows as f64 / total_s.max(1e-9));
     Ok(())
 }
 
@@ -71,13 +64,17 @@ fn print_balance(b: &Balance) {
     let samples = b.samples();
     let splits: Vec<String> = Split::ALL
         .iter()
-        .map(|s| format!("{} {} ({:.1}%)", s.name(), b.split[*s as usize], pct(b.split[*s as usize], samples)))
+        .map(|s| {
+            format!("{} {} ({:.1}%)", s.name(), b.split[*s as usize], pct(b.split[*s as usize], samples))
+        })
         .collect();
     println!("split: {}", splits.join(", "));
     let steps: u64 = b.lateral.iter().sum();
     let lat: Vec<String> = Lateral::ALL
         .iter()
-        .map(|l| format!("{} {} ({:.2}%)", l.name(), b.lateral[*l as usize], pct(b.lateral[*l as usize], steps)))
+        .map(|l| {
+            format!("{} {} ({:.2}%)", l.name(), b.lateral[*l as usize], pct(b.lateral[*l as usize], steps))
+        })
         .collect();
     println!("lateral (future steps): {}", lat.join(", "));
     let lon: Vec<String> = Longitudinal::ALL

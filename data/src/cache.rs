@@ -37,13 +37,7 @@ impl CacheHeader {
 
     fn encode(&self) -> Vec<u8> {
         let mut b = MAGIC.to_vec();
-        for v in [
-            self.version,
-            self.history,
-            self.future,
-            N_NODES as u32,
-            FEATURES as u32,
-        ] {
+        for v in [self.version, self.history, self.future, N_NODES as u32, FEATURES as u32] {
             b.extend(v.to_le_bytes());
         }
         b.extend(self.dt.to_le_bytes());
@@ -72,14 +66,8 @@ impl CacheWriter {
             count: 0,
         };
         let mut out = BufWriter::with_capacity(1 << 20, file);
-        out.write_all(&header.encode())
-            .map_err(|e| DataError::io(path, e))?;
-        Ok(Self {
-            path: path.to_path_buf(),
-            out,
-            header,
-            buf: Vec::with_capacity(header.record_len()),
-        })
+        out.write_all(&header.encode()).map_err(|e| DataError::io(path, e))?;
+        Ok(Self { path: path.to_path_buf(), out, header, buf: Vec::with_capacity(header.record_len()) })
     }
 
     pub fn push(&mut self, s: &Sample) -> Result<(), DataError> {
@@ -92,9 +80,7 @@ impl CacheWriter {
         }
         self.buf.clear();
         encode_sample(s, &mut self.buf);
-        self.out
-            .write_all(&self.buf)
-            .map_err(|e| DataError::io(&self.path, e))?;
+        self.out.write_all(&self.buf).map_err(|e| DataError::io(&self.path, e))?;
         self.header.count += 1;
         Ok(())
     }
@@ -125,9 +111,8 @@ fn encode_sample(s: &Sample, b: &mut Vec<u8>) {
         b.push(class as u8);
     }
     for states in s.history.iter().chain(&s.future) {
-        let mask = (0..N_NODES)
-            .filter(|&n| states[n][feature::PRESENT] > 0.5)
-            .fold(0u16, |m, n| m | (1 << n));
+        let mask =
+            (0..N_NODES).filter(|&n| states[n][feature::PRESENT] > 0.5).fold(0u16, |m, n| m | (1 << n));
         b.extend(mask.to_le_bytes());
         for node in states {
             for v in &node[..4] {
@@ -143,17 +128,8 @@ fn encode_sample(s: &Sample, b: &mut Vec<u8>) {
 fn node_statics(s: &Sample) -> [[f32; 3]; N_NODES] {
     let mut out = [[0.0; 3]; N_NODES];
     for (n, o) in out.iter_mut().enumerate() {
-        if let Some(st) = s
-            .history
-            .iter()
-            .chain(&s.future)
-            .find(|st| st[n][feature::PRESENT] > 0.5)
-        {
-            *o = [
-                st[n][feature::LENGTH],
-                st[n][feature::WIDTH],
-                st[n][feature::CLASS],
-            ];
+        if let Some(st) = s.history.iter().chain(&s.future).find(|st| st[n][feature::PRESENT] > 0.5) {
+            *o = [st[n][feature::LENGTH], st[n][feature::WIDTH], st[n][feature::CLASS]];
         }
     }
     out
@@ -178,13 +154,7 @@ impl SampleCacheReader {
             .read_exact(&mut raw)
             .map_err(|_| DataError::format(path, "too short for a lanecast sample cache"))?;
         let header = decode_header(path, &raw)?;
-        Ok(Self {
-            path: path.to_path_buf(),
-            input,
-            header,
-            read: 0,
-            buf: vec![0; header.record_len()],
-        })
+        Ok(Self { path: path.to_path_buf(), input, header, read: 0, buf: vec![0; header.record_len()] })
     }
 
     pub fn header(&self) -> CacheHeader {
@@ -249,13 +219,7 @@ fn decode_header(path: &Path, raw: &[u8]) -> Result<CacheHeader, DataError> {
         (Some(history), Some(future), Some(n), Some(f), Some(dt), Some(count))
             if n as usize == N_NODES && f as usize == FEATURES =>
         {
-            Ok(CacheHeader {
-                version,
-                history,
-                future,
-                dt,
-                count,
-            })
+            Ok(CacheHeader { version, history, future, dt, count })
         }
         _ => Err(DataError::format(path, "bad cache header")),
     }
@@ -297,17 +261,7 @@ fn decode_sample(h: &CacheHeader, raw: &[u8]) -> Option<Sample> {
     for _ in 0..h.future {
         longitudinal.push(Longitudinal::from_index(c.u8()?)?);
     }
-    Some(Sample {
-        recording,
-        target,
-        frame,
-        split,
-        ids,
-        history: steps,
-        future,
-        lateral,
-        longitudinal,
-    })
+    Some(Sample { recording, target, frame, split, ids, history: steps, future, lateral, longitudinal })
 }
 
 struct Cursor<'a>(&'a [u8]);

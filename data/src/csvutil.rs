@@ -29,22 +29,13 @@ impl CsvFile {
             .iter()
             .map(|h| h.trim_start_matches('\u{feff}').to_ascii_lowercase())
             .collect();
-        Ok(Self {
-            path: path.to_path_buf(),
-            reader,
-            headers,
-            record: csv::StringRecord::new(),
-            line: 1,
-        })
+        Ok(Self { path: path.to_path_buf(), reader, headers, record: csv::StringRecord::new(), line: 1 })
     }
 
     /// Index of a required column (names match case-insensitively).
     pub(crate) fn column(&self, name: &str) -> Result<usize, DataError> {
         self.optional_column(name)
-            .ok_or_else(|| DataError::MissingColumn {
-                path: self.path.clone(),
-                column: name.to_string(),
-            })
+            .ok_or_else(|| DataError::MissingColumn { path: self.path.clone(), column: name.to_string() })
     }
 
     pub(crate) fn optional_column(&self, name: &str) -> Option<usize> {
@@ -56,10 +47,7 @@ impl CsvFile {
     pub(crate) fn next_row(&mut self) -> Result<bool, DataError> {
         match self.reader.read_record(&mut self.record) {
             Ok(more) => {
-                self.line = self
-                    .record
-                    .position()
-                    .map_or(self.line + 1, |p| p.line());
+                self.line = self.record.position().map_or(self.line + 1, |p| p.line());
                 Ok(more)
             }
             Err(e) => Err(csv_error(&self.path, e)),
@@ -89,11 +77,7 @@ impl CsvFile {
     }
 
     pub(crate) fn malformed(&self, message: String) -> DataError {
-        DataError::Malformed {
-            path: self.path.clone(),
-            line: self.line,
-            message,
-        }
+        DataError::Malformed { path: self.path.clone(), line: self.line, message }
     }
 }
 
@@ -101,10 +85,6 @@ fn csv_error(path: &Path, e: csv::Error) -> DataError {
     let line = e.position().map_or(0, |p| p.line());
     match e.into_kind() {
         csv::ErrorKind::Io(io) => DataError::io(path, io),
-        kind => DataError::Malformed {
-            path: path.to_path_buf(),
-            line,
-            message: format!("{kind:?}"),
-        },
+        kind => DataError::Malformed { path: path.to_path_buf(), line, message: format!("{kind:?}") },
     }
 }

@@ -12,11 +12,7 @@ pub enum DataError {
         source: std::io::Error,
     },
     #[error("{}: line {line}: {message}", path.display())]
-    Malformed {
-        path: PathBuf,
-        line: u64,
-        message: String,
-    },
+    Malformed { path: PathBuf, line: u64, message: String },
     #[error("{}: missing column `{column}`", path.display())]
     MissingColumn { path: PathBuf, column: String },
     #[error("{}: {message}", path.display())]
@@ -27,16 +23,10 @@ pub enum DataError {
 
 impl DataError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Self::Io {
-            path: path.into(),
-            source,
-        }
+        Self::Io { path: path.into(), source }
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
-        Self::Format {
-            path: path.into(),
-            message: message.into(),
-        }
+        Self::Format { path: path.into(), message: message.into() }
     }
 }

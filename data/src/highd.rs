@@ -113,10 +113,7 @@ pub fn list_recordings(dir: &Path) -> Result<Vec<String>, DataError> {
 
 /// Reads every recording of a highD directory at the model step `dt`.
 pub fn read_dir(dir: &Path, dt: f32) -> Result<Vec<Recording>, DataError> {
-    list_recordings(dir)?
-        .iter()
-        .map(|p| read_recording(dir, p, dt))
-        .collect()
+    list_recordings(dir)?.iter().map(|p| read_recording(dir, p, dt)).collect()
 }
 
 /// Lane markings and frame rate of a recording.
@@ -180,12 +177,7 @@ pub fn read_recording(dir: &Path, prefix: &str, dt: f32) -> Result<Recording, Da
             track_from_points(id, v.direction, v.class, (v.length, v.width), pts)
         })
         .collect();
-    Ok(Recording {
-        id: meta.id,
-        frames_per_step: factor,
-        source_rows: rows,
-        tracks,
-    })
+    Ok(Recording { id: meta.id, frames_per_step: factor, source_rows: rows, tracks })
 }
 
 fn frames_per_step(path: &Path, frame_rate: f32, dt: f32) -> Result<i64, DataError> {
@@ -221,11 +213,7 @@ fn parse_markings(csv: &CsvFile, col: usize, what: &str) -> Result<Vec<f32>, Dat
     csv.str(col)
         .split(';')
         .filter(|s| !s.trim().is_empty())
-        .map(|s| {
-            s.trim()
-                .parse()
-                .map_err(|_| csv.malformed(format!("{what}: cannot parse `{s}`")))
-        })
+        .map(|s| s.trim().parse().map_err(|_| csv.malformed(format!("{what}: cannot parse `{s}`"))))
         .collect()
 }
 

@@ -46,11 +46,8 @@ impl Lateral {
 }
 
 impl Longitudinal {
-    pub const ALL: [Longitudinal; 3] = [
-        Longitudinal::Constant,
-        Longitudinal::Accelerate,
-        Longitudinal::Decelerate,
-    ];
+    pub const ALL: [Longitudinal; 3] =
+        [Longitudinal::Constant, Longitudinal::Accelerate, Longitudinal::Decelerate];
 
     pub fn from_index(i: u8) -> Option<Self> {
         Self::ALL.get(i as usize).copied()
@@ -161,9 +158,8 @@ fn steps(seconds: f32, dt: f32) -> i64 {
 }
 
 fn mean_vx(track: &Track, first: i64, last: i64) -> Option<f32> {
-    let (sum, n) = (first..=last)
-        .filter_map(|s| track.at(s))
-        .fold((0.0f32, 0u32), |(sum, n), p| (sum + p.vx, n + 1));
+    let (sum, n) =
+        (first..=last).filter_map(|s| track.at(s)).fold((0.0f32, 0u32), |(sum, n), p| (sum + p.vx, n + 1));
     (n > 0).then(|| sum / n as f32)
 }
 
@@ -177,24 +173,10 @@ mod tests {
         let points = (0..100)
             .map(|k| {
                 let y = if k < 50 { 0.0 } else { 3.75 } + k as f32 * 0.001;
-                Some(TrackPoint {
-                    x: k as f32 * 6.0,
-                    y,
-                    vx: 30.0,
-                    vy: 0.0,
-                    lane: if k < 50 { 1 } else { 0 },
-                })
+                Some(TrackPoint { x: k as f32 * 6.0, y, vx: 30.0, vy: 0.0, lane: if k < 50 { 1 } else { 0 } })
             })
             .collect();
-        Track {
-            id: 1,
-            road: 0,
-            class: VehicleClass::Car,
-            length: 4.5,
-            width: 1.8,
-            start: 100,
-            points,
-        }
+        Track { id: 1, road: 0, class: VehicleClass::Car, length: 4.5, width: 1.8, start: 100, points }
     }
 
     #[test]
@@ -205,11 +187,7 @@ mod tests {
         let labels = lateral_labels(&events, 120, 60, 0.2, &LabelConfig::default());
         for (k, l) in labels.iter().enumerate() {
             let s = 120 + k as i64;
-            let expect = if (130..=170).contains(&s) {
-                Lateral::Left
-            } else {
-                Lateral::Keep
-            };
+            let expect = if (130..=170).contains(&s) { Lateral::Left } else { Lateral::Keep };
             assert_eq!(*l, expect, "step {s}");
         }
     }

@@ -48,9 +48,7 @@ type Points = BTreeMap<u32, (VehicleClass, (f32, f32), Vec<(i64, TrackPoint)>)>;
 pub fn read_file(path: &Path, dt: f32) -> Result<Vec<Recording>, DataError> {
     let factor = (FRAME_RATE * dt).round() as i64;
     if factor < 1 || (FRAME_RATE * dt - factor as f32).abs() > 1e-3 {
-        return Err(DataError::Config(format!(
-            "NGSIM at 10 Hz cannot be downsampled to dt = {dt} s"
-        )));
+        return Err(DataError::Config(format!("NGSIM at 10 Hz cannot be downsampled to dt = {dt} s")));
     }
     let mut csv = CsvFile::open(path)?;
     let names = ["Vehicle_ID", "Frame_ID", "Local_X", "Local_Y", "v_Length"];
@@ -107,12 +105,7 @@ pub fn read_file(path: &Path, dt: f32) -> Result<Vec<Recording>, DataError> {
                     Some(t)
                 })
                 .collect();
-            Recording {
-                id: i as u32 + 1,
-                frames_per_step: factor,
-                source_rows: rows,
-                tracks,
-            }
+            Recording { id: i as u32 + 1, frames_per_step: factor, source_rows: rows, tracks }
         })
         .collect())
 }

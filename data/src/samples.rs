@@ -97,9 +97,7 @@ impl Balance {
     pub fn add(&mut self, s: &Sample) {
         self.split[s.split as usize] += 1;
         s.lateral.iter().for_each(|l| self.lateral[*l as usize] += 1);
-        s.longitudinal
-            .iter()
-            .for_each(|l| self.longitudinal[*l as usize] += 1);
+        s.longitudinal.iter().for_each(|l| self.longitudinal[*l as usize] += 1);
     }
 
     pub fn samples(&self) -> u64 {
@@ -128,13 +126,7 @@ pub fn extract_samples(recording: &Recording, cfg: &SampleConfig) -> Vec<Sample>
                 history: Vec::with_capacity(cfg.history),
                 future: Vec::with_capacity(cfg.future),
                 lateral: lateral_labels(&events, first_future, cfg.future, cfg.dt, &cfg.labels),
-                longitudinal: longitudinal_labels(
-                    target,
-                    first_future,
-                    cfg.future,
-                    cfg.dt,
-                    &cfg.labels,
-                ),
+                longitudinal: longitudinal_labels(target, first_future, cfg.future, cfg.dt, &cfg.labels),
             };
             let origin = target.at(t).map_or((0.0, 0.0), |p| (p.x, p.y));
             let first = t + 1 - cfg.history as i64;
@@ -194,10 +186,7 @@ impl StepIndex {
     }
 
     fn at(&self, step: i64) -> &[usize] {
-        usize::try_from(step - self.first)
-            .ok()
-            .and_then(|k| self.present.get(k))
-            .map_or(&[], Vec::as_slice)
+        usize::try_from(step - self.first).ok().and_then(|k| self.present.get(k)).map_or(&[], Vec::as_slice)
     }
 }
 

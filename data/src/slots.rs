@@ -108,12 +108,7 @@ mod tests {
     use super::*;
 
     fn c(key: usize, lane_offset: i32, dx: f32) -> Candidate {
-        Candidate {
-            key,
-            lane_offset,
-            dx,
-            length: 4.5,
-        }
+        Candidate { key, lane_offset, dx, length: 4.5 }
     }
 
     #[test]

@@ -32,10 +32,8 @@ pub const VAL_PERCENT: usize = 10;
 
 /// Assigns every id of one recording to a split.
 pub fn split_ids(recording: u32, ids: &[u32]) -> BTreeMap<u32, Split> {
-    let mut order: Vec<(u64, u32)> = ids
-        .iter()
-        .map(|&id| (splitmix64(((recording as u64) << 32) | id as u64), id))
-        .collect();
+    let mut order: Vec<(u64, u32)> =
+        ids.iter().map(|&id| (splitmix64(((recording as u64) << 32) | id as u64), id)).collect();
     order.sort_unstable();
     order.dedup_by_key(|(_, id)| *id);
     let n = order.len();

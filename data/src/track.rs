@@ -94,15 +94,7 @@ pub(crate) fn track_from_points(
     for (step, p) in points {
         dense[(step - start) as usize] = Some(p);
     }
-    Some(Track {
-        id,
-        road,
-        class,
-        length: size.0,
-        width: size.1,
-        start,
-        points: dense,
-    })
+    Some(Track { id, road, class, length: size.0, width: size.1, start, points: dense })
 }
 
 /// Central-difference lateral velocity where a reader has no lateral speed column.

@@ -7,8 +7,8 @@ pub const MAX_BRAKE: f32 = 9.0;
 
 /// IDM acceleration behind a leader: `gap` bumper to bumper (m), `dv = v - v_leader`.
 pub fn follow(d: &Driver, v: f32, gap: f32, dv: f32) -> f32 {
-    let interaction = (d.s0 + (v * d.time_gap + v * dv / (2.0 * (d.a_max * d.b_comf).sqrt())).max(0.0))
-        / gap.max(0.1);
+    let interaction =
+        (d.s0 + (v * d.time_gap + v * dv / (2.0 * (d.a_max * d.b_comf).sqrt())).max(0.0)) / gap.max(0.1);
     (d.a_max * (1.0 - (v / d.v0).powi(4) - interaction * interaction)).max(-MAX_BRAKE)
 }
 

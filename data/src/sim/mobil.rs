@@ -15,12 +15,7 @@ pub struct MobilParams {
 
 impl Default for MobilParams {
     fn default() -> Self {
-        Self {
-            threshold: 0.15,
-            keep_right_bias: 0.25,
-            safe_brake: 3.0,
-            min_gap: 2.0,
-        }
+        Self { threshold: 0.3, keep_right_bias: 0.25, safe_brake: 3.0, min_gap: 2.0 }
     }
 }
 

@@ -56,10 +56,7 @@ impl Default for SimConfig {
             truck_share: 0.2,
             warmup_s: 90.0,
             recording: 1,
-            noise: Noise {
-                longitudinal: 0.1,
-                lateral: 0.05,
-            },
+            noise: Noise { longitudinal: 0.1, lateral: 0.05 },
         }
     }
 }
@@ -95,11 +92,7 @@ pub fn simulate(
     }
     let mut rng = StdRng::seed_from_u64(cfg.seed);
     let road = Road::new(cfg.lanes);
-    let demand = Demand {
-        flow: cfg.flow,
-        ramp_flow: cfg.ramp_flow,
-        truck_share: cfg.truck_share,
-    };
+    let demand = Demand { flow: cfg.flow, ramp_flow: cfg.ramp_flow, truck_share: cfg.truck_share };
     let mut carriageways = [
         (Direction::Upper, Traffic::new(road, demand, &mut rng)),
         (Direction::Lower, Traffic::new(road, demand, &mut rng)),

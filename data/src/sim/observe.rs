@@ -78,12 +78,7 @@ pub struct Recorder {
 
 impl Recorder {
     pub fn new(road: Road, noise: Noise) -> Self {
-        Self {
-            road,
-            noise,
-            next_id: 1,
-            active: BTreeMap::new(),
-        }
+        Self { road, noise, next_id: 1, active: BTreeMap::new() }
     }
 
     /// Records one frame of one carriageway.
@@ -135,11 +130,15 @@ impl Recorder {
             v.error.1 = rho * v.error.1 + innovation * self.noise.lateral * n2;
             let yc = road.image_y(dir, v.lat) + v.error.1;
             // Positive lat_v moves right: down the image on the lower carriageway.
+            // Neighbours are found from the values as written (2 decimals), so the
+            // neighbour columns agree exactly with the positions in the file.
+            let length = quantize(v.spec.length);
+            let x = quantize(road.image_x(dir, v.s + v.error.0) - v.spec.length / 2.0);
             out.push(Obs {
                 id: v.id,
-                xc: road.image_x(dir, v.s + v.error.0),
+                xc: x + length / 2.0,
                 yc,
-                length: v.spec.length,
+                length,
                 width: v.spec.width,
                 xv: sign * v.v,
                 yv: sign * v.lat_v * road.lane_width,
@@ -169,7 +168,7 @@ impl Recorder {
             frame,
             id: me.id,
             values: [
-                me.xc - me.length / 2.0,
+                quantize(me.xc - me.length / 2.0),
                 me.yc - me.width / 2.0,
                 me.length,
                 me.width,
@@ -204,4 +203,9 @@ impl Recorder {
     pub fn take_all(&mut self) -> Vec<VehicleLog> {
         std::mem::take(&mut self.active).into_values().collect()
     }
+}
+
+/// The value a reader gets back from the file's 2-decimal text.
+fn quantize(v: f32) -> f32 {
+    format!("{v:.2}").parse().unwrap_or(v)
 }

@@ -61,17 +61,13 @@ impl Road {
 
     /// Image y of the upper carriageway's markings, top to bottom.
     pub fn upper_markings(&self) -> Vec<f32> {
-        (0..=self.all_lanes())
-            .map(|k| self.top + k as f32 * self.lane_width)
-            .collect()
+        (0..=self.all_lanes()).map(|k| self.top + k as f32 * self.lane_width).collect()
     }
 
     /// Image y of the lower carriageway's markings, top to bottom.
     pub fn lower_markings(&self) -> Vec<f32> {
         let start = self.top + self.all_lanes() as f32 * self.lane_width + self.median;
-        (0..=self.all_lanes())
-            .map(|k| start + k as f32 * self.lane_width)
-            .collect()
+        (0..=self.all_lanes()).map(|k| start + k as f32 * self.lane_width).collect()
     }
 
     /// Image y of a lateral position `lat` (lane index from the left, fractional).

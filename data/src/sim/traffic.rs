@@ -100,7 +100,7 @@ impl Traffic {
         let accel: Vec<f32> = (0..self.vehicles.len()).map(|i| self.acceleration(i)).collect();
         let period = (DECISION_PERIOD_S / dt).round().max(1.0) as u32;
         for i in 0..self.vehicles.len() {
-            let due = (self.step_count + self.vehicles[i].phase) % period == 0;
+            let due = (self.step_count + self.vehicles[i].phase).is_multiple_of(period);
             if due {
                 self.consider_lane_change(i, &accel);
             }
@@ -173,12 +173,7 @@ impl Traffic {
         };
         if lane == self.road.ramp_lane() {
             // Drivers keep merging speed and brake late for the end of the acceleration lane.
-            let late = Driver {
-                time_gap: 0.2,
-                b_comf: 3.0,
-                s0: 1.0,
-                ..*d
-            };
+            let late = Driver { time_gap: 0.2, b_comf: 3.0, s0: 1.0, ..*d };
             let wall = self.road.ramp.1 - me.s - me.spec.length / 2.0;
             a = a.min(follow(&late, me.v, wall, me.v));
         }
@@ -275,12 +270,8 @@ impl Traffic {
         v.noise = rho * v.noise + (1.0 - rho * rho).sqrt() * v.spec.driver.noise * n;
         let a = (a + v.noise).clamp(-MAX_BRAKE, v.spec.driver.a_max.max(a));
         let speed = (v.v + a * dt).max(0.0);
-        v.s += if speed > 0.0 {
-            v.v * dt + 0.5 * a * dt * dt
-        } else {
-            0.5 * v.v * v.v / (-a).max(1e-3)
-        }
-        .max(0.0);
+        v.s += if speed > 0.0 { v.v * dt + 0.5 * a * dt * dt } else { 0.5 * v.v * v.v / (-a).max(1e-3) }
+            .max(0.0);
         v.a = if speed > 0.0 { a } else { -v.v / dt };
         v.v = speed;
         v.since_change += dt;
@@ -299,11 +290,7 @@ impl Traffic {
     }
 
     fn inter_arrival(&self, lane: usize, rng: &mut StdRng) -> f64 {
-        let per_hour = if lane == self.road.ramp_lane() {
-            self.demand.ramp_flow
-        } else {
-            self.demand.flow
-        };
+        let per_hour = if lane == self.road.ramp_lane() { self.demand.ramp_flow } else { self.demand.flow };
         let rate = f64::from(per_hour.max(1e-3)) / 3600.0;
         Exp::new(rate).map_or(f64::INFINITY, |e| e.sample(rng))
     }

@@ -58,14 +58,7 @@ impl HighdWriter {
         tracks.write_record(TRACKS_COLUMNS).map_err(|e| csv_err(&paths[2], e))?;
         let mut meta = open(&paths[1])?;
         meta.write_record(TRACKS_META_COLUMNS).map_err(|e| csv_err(&paths[1], e))?;
-        Ok(Self {
-            paths,
-            tracks,
-            meta,
-            pending: BTreeMap::new(),
-            next_id: 1,
-            summaries: Vec::new(),
-        })
+        Ok(Self { paths, tracks, meta, pending: BTreeMap::new(), next_id: 1, summaries: Vec::new() })
     }
 
     pub fn paths(&self) -> &[PathBuf; 3] {
@@ -103,7 +96,11 @@ impl HighdWriter {
         let max_v = speeds.fold(0.0, f32::max);
         let positive_min = |k: usize| {
             let m = log.rows.iter().map(|r| r.values[k]).filter(|v| *v > 0.0).fold(f32::INFINITY, f32::min);
-            if m.is_finite() { m } else { -1.0 }
+            if m.is_finite() {
+                m
+            } else {
+                -1.0
+            }
         };
         let class = if log.class == VehicleClass::Truck { "Truck" } else { "Car" };
         let rec = [
