@@ -73,6 +73,7 @@ fn meta() -> BTreeMap<u32, (u8, u32)> {
 
 #[test]
 fn no_overlapping_boxes_in_a_lane() {
+    assert_eq!(recording().1.guard_hits, 0, "the overlap guard had to act");
     let mut by_lane: BTreeMap<(u32, i32), Vec<(f32, f32)>> = BTreeMap::new();
     for r in rows() {
         by_lane.entry((r.frame, r.lane)).or_default().push((r.x, r.x + r.width));

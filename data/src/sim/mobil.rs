@@ -11,11 +11,14 @@ pub struct MobilParams {
     pub safe_brake: f32,
     /// Minimum bumper-to-bumper gap to the new leader and new follower, m.
     pub min_gap: f32,
+    /// Constant deceleration that must suffice to remove a closing speed within the gap,
+    /// whatever the urgency (car-following models react late to a cut-in), m/s^2.
+    pub kinematic_brake: f32,
 }
 
 impl Default for MobilParams {
     fn default() -> Self {
-        Self { threshold: 0.3, keep_right_bias: 0.25, safe_brake: 3.0, min_gap: 2.0 }
+        Self { threshold: 0.3, keep_right_bias: 0.25, safe_brake: 3.0, min_gap: 2.0, kinematic_brake: 2.0 }
     }
 }
 
@@ -33,6 +36,10 @@ pub struct Change {
     pub old_follower_after: f32,
     pub gap_front: f32,
     pub gap_back: f32,
+    /// Closing speed on the new leader (own speed minus its speed), m/s.
+    pub closing_front: f32,
+    /// Closing speed of the new follower on us, m/s.
+    pub closing_back: f32,
     /// Extra incentive of a mandatory change (merging from the on-ramp), m/s^2.
     pub urgency: f32,
 }
@@ -41,7 +48,10 @@ pub struct Change {
 pub fn evaluate(c: &Change, politeness: f32, p: &MobilParams) -> Option<f32> {
     let min_gap = if c.urgency > 0.0 { p.min_gap * 0.5 } else { p.min_gap };
     let safe_brake = p.safe_brake + 0.5 * c.urgency.min(2.0);
-    if c.new_follower_after < -safe_brake || c.gap_front < min_gap || c.gap_back < min_gap {
+    let brakes_hard = c.new_follower_after < -safe_brake || c.own_after < -safe_brake;
+    let needs = |closing: f32, gap: f32| closing.max(0.0).powi(2) / (2.0 * (gap - min_gap).max(0.01));
+    let closes_fast = needs(c.closing_front, c.gap_front).max(needs(c.closing_back, c.gap_back));
+    if brakes_hard || closes_fast > p.kinematic_brake || c.gap_front < min_gap || c.gap_back < min_gap {
         return None;
     }
     let bias = if c.to_left { p.keep_right_bias } else { -p.keep_right_bias };
@@ -65,6 +75,8 @@ mod tests {
             old_follower_after: 0.3,
             gap_front: 30.0,
             gap_back: 20.0,
+            closing_front: 0.0,
+            closing_back: 5.0,
             urgency: 0.0,
         }
     }
@@ -78,5 +90,7 @@ mod tests {
         assert!(evaluate(&unsafe_change, 0.3, &p).is_none());
         let tight = Change { gap_back: 0.5, ..change(3.0) };
         assert!(evaluate(&tight, 0.3, &p).is_none());
+        let fast_follower = Change { closing_back: 12.0, ..change(3.0) };
+        assert!(evaluate(&fast_follower, 0.3, &p).is_none());
     }
 }

@@ -240,6 +240,8 @@ impl Traffic {
             old_follower_after: follower_accel(old_follower, old_leader, me.lane),
             gap_front: new_leader.map_or(f32::INFINITY, |l| self.gap(i, l)),
             gap_back: new_follower.map_or(f32::INFINITY, |f| self.gap(f, i)),
+            closing_front: new_leader.map_or(0.0, |l| me.v - self.vehicles[l].v),
+            closing_back: new_follower.map_or(0.0, |f| self.vehicles[f].v - me.v),
             urgency: if on_ramp { 2.0 + 3.0 * self.ramp_progress(me.s) } else { 0.0 },
         };
         evaluate(&change, me.spec.driver.politeness, &self.mobil)
