@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use lanecast_data::samples::Balance;
-use lanecast_data::{extract_samples, highd, ngsim, CacheWriter, Lateral, Longitudinal, SampleConfig, Split};
+use lanecast_data::{for_each_sample, highd, ngsim, CacheWriter, Lateral, Longitudinal, SampleConfig, Split};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -37,10 +37,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         CacheWriter::create(&args.out, &cfg).with_context(|| format!("creating {}", args.out.display()))?;
     let mut balance = Balance::default();
     for rec in &recordings {
-        for sample in extract_samples(rec, &cfg) {
+        for_each_sample(rec, &cfg, |sample| {
             balance.add(&sample);
-            writer.push(&sample)?;
-        }
+            writer.push(&sample)
+        })?;
     }
     let header = writer.finish()?;
     let total_s = start.elapsed().as_secs_f64();

@@ -21,7 +21,7 @@ pub mod track;
 pub use cache::{CacheHeader, CacheWriter, SampleCache, SampleCacheReader};
 pub use error::DataError;
 pub use labels::{LabelConfig, Lateral, Longitudinal};
-pub use samples::{extract_samples, Sample, SampleConfig, FEATURES, N_NODES};
+pub use samples::{extract_samples, for_each_sample, Sample, SampleConfig, FEATURES, N_NODES};
 pub use split::Split;
 pub use track::{Recording, Track, TrackPoint, VehicleClass};
 

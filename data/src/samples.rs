@@ -107,10 +107,25 @@ impl Balance {
 
 /// All samples of a recording, ordered by target id then step.
 pub fn extract_samples(recording: &Recording, cfg: &SampleConfig) -> Vec<Sample> {
+    let mut out = Vec::new();
+    for_each_sample(recording, cfg, |s| {
+        out.push(s);
+        Ok::<(), std::convert::Infallible>(())
+    })
+    .unwrap_or_else(|never| match never {});
+    out
+}
+
+/// Streams the samples of a recording (same order as [`extract_samples`]) into `visit`,
+/// so a large recording never holds all its samples; stops at the first error of `visit`.
+pub fn for_each_sample<E>(
+    recording: &Recording,
+    cfg: &SampleConfig,
+    mut visit: impl FnMut(Sample) -> Result<(), E>,
+) -> Result<(), E> {
     let index = StepIndex::new(&recording.tracks);
     let ids: Vec<u32> = recording.tracks.iter().map(|t| t.id).collect();
     let splits = split_ids(recording.id, &ids);
-    let mut out = Vec::new();
     for (ti, target) in recording.tracks.iter().enumerate() {
         let events = lane_change_events(target);
         let split = splits.get(&target.id).copied().unwrap_or(Split::Train);
@@ -138,10 +153,10 @@ pub fn extract_samples(recording: &Recording, cfg: &SampleConfig) -> Vec<Sample>
                     sample.future.push(states);
                 }
             }
-            out.push(sample);
+            visit(sample)?;
         }
     }
-    out
+    Ok(())
 }
 
 /// Current steps T at which the target has its full history and future.

@@ -67,11 +67,11 @@ pub fn sample_vehicle(rng: &mut StdRng, truck: bool) -> VehicleSpec {
             driver: Driver {
                 v0: normal(rng, 34.0, 4.0, 25.0, 45.0),
                 time_gap: rng.random_range(0.9..1.8),
-                a_max: rng.random_range(1.0..2.0),
+                a_max: rng.random_range(0.7..1.5),
                 b_comf: rng.random_range(1.5..2.5),
                 s0: rng.random_range(1.5..2.5),
                 politeness: rng.random_range(0.0..0.6),
-                noise: rng.random_range(0.05..0.3),
+                noise: rng.random_range(0.1..0.4),
                 lane_change_s: rng.random_range(3.5..6.0),
             },
         }

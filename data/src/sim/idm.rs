@@ -45,14 +45,20 @@ pub fn free(d: &Driver, v: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::driver::sample_vehicle;
-    use rand::SeedableRng;
 
     #[test]
     fn brakes_when_close_and_accelerates_when_free() {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
-        let d = sample_vehicle(&mut rng, false).driver;
-        assert!(free(&d, 0.0) > 0.9);
+        let d = Driver {
+            v0: 33.0,
+            time_gap: 1.4,
+            a_max: 1.2,
+            b_comf: 2.0,
+            s0: 2.0,
+            politeness: 0.3,
+            noise: 0.0,
+            lane_change_s: 4.0,
+        };
+        assert!(free(&d, 0.0) > 1.1);
         assert!(follow(&d, 30.0, 5.0, 10.0) < -5.0);
         assert!(follow(&d, 20.0, 200.0, 0.0) > 0.0);
         // A cut-in at the same speed 15 m ahead: IDM panics, ACC brakes moderately.
