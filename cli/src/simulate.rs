@@ -20,7 +20,8 @@ pub struct Args {
     /// Main lanes per direction.
     #[arg(long, default_value_t = 3)]
     lanes: usize,
-    /// Inflow in vehicles per hour per lane (about 2000 and up gives stop-and-go waves).
+    /// Inflow in vehicles per hour per main lane; the on-ramp merge is the bottleneck, higher
+    /// flow gives longer, more oscillating congestion upstream of it.
     #[arg(long, default_value_t = 1200.0)]
     flow: f32,
     /// Vehicles per hour from the on-ramp, per direction.
