@@ -11,6 +11,12 @@ use crate::intention::Mlp2;
 /// Number of decoded parameters per step: mu_x, mu_y, sigma_x, sigma_y, rho.
 pub const GAUSS_PARAMS: usize = 5;
 
+/// tanh(x) = 2 sigmoid(2x) - 1. candle 0.11's CPU `tanh` evaluates libm's tanh per element
+/// (about 25 ns each here, six times its sigmoid), and the GRU needs one per hidden unit per step.
+pub fn fast_tanh(x: &Tensor) -> Result<Tensor> {
+    Ok(sigmoid(&x.affine(2.0, 0.0)?)?.affine(2.0, -1.0)?)
+}
+
 /// A single-layer GRU with PyTorch's parameter names and gate order (r, z, n).
 #[derive(Debug, Clone)]
 pub struct Gru {
@@ -37,23 +43,29 @@ impl Gru {
 
     /// Eq. 29 over a whole sequence `x` (S, F, D_in) from h_0 = 0: returns (S, F, H).
     ///
-    /// The input projections of all F steps are computed in one matmul up front; the recurrence
-    /// then does one (S, H) x (H, 3H) matmul and a few element-wise ops per step.
+    /// The input projections of all F steps and all three gates are computed in one matmul up
+    /// front (with b_ih and the r/z parts of b_hh folded in) and laid out gate-major, so each
+    /// step works on contiguous (S, H) tensors: three (S, H) x (H, H) matmuls plus the gate
+    /// arithmetic. (Narrowed views of one (S, 3H) product would hit candle's slow strided path.)
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let (s, f, d) = x.dims3()?;
         let g = self.hidden;
-        let xp = x.reshape((s * f, d))?.matmul(&self.w_ih.t()?)?.broadcast_add(&self.b_ih)?;
-        let xp = xp.reshape((s, f, 3 * g))?.transpose(0, 1)?.contiguous()?; // (F, S, 3H)
-        let w_hh_t = self.w_hh.t()?;
+        let b_hh_rz = self.b_hh.narrow(0, 0, 2 * g)?;
+        let b_fold =
+            (&self.b_ih + Tensor::cat(&[&b_hh_rz, &self.b_hh.narrow(0, 2 * g, g)?.zeros_like()?], 0)?)?;
+        let xp = x.reshape((s * f, d))?.matmul(&self.w_ih.t()?)?.broadcast_add(&b_fold)?;
+        let xp = xp.reshape((s, f, 3, g))?.permute((2, 1, 0, 3))?.contiguous()?; // (3, F, S, H)
+        let (xr, xz, xn) = (xp.get(0)?, xp.get(1)?, xp.get(2)?);
+        let w = |k: usize| -> Result<Tensor> { Ok(self.w_hh.narrow(0, k * g, g)?.t()?) };
+        let (w_hr, w_hz, w_hn) = (w(0)?, w(1)?, w(2)?);
+        let b_hn = self.b_hh.narrow(0, 2 * g, g)?;
         let mut h = Tensor::zeros((s, g), x.dtype(), x.device())?;
         let mut outs = Vec::with_capacity(f);
         for step in 0..f {
-            let xt = xp.get(step)?;
-            let gh = h.matmul(&w_hh_t)?.broadcast_add(&self.b_hh)?;
-            let rz = sigmoid(&(xt.narrow(1, 0, 2 * g)? + gh.narrow(1, 0, 2 * g)?)?)?;
-            let r = rz.narrow(1, 0, g)?;
-            let z = rz.narrow(1, g, g)?;
-            let n = (xt.narrow(1, 2 * g, g)? + (r * gh.narrow(1, 2 * g, g)?)?)?.tanh()?;
+            let r = sigmoid(&(xr.get(step)? + h.matmul(&w_hr)?)?)?;
+            let z = sigmoid(&(xz.get(step)? + h.matmul(&w_hz)?)?)?;
+            let hn = h.matmul(&w_hn)?.broadcast_add(&b_hn)?;
+            let n = fast_tanh(&(xn.get(step)? + (r * hn)?)?)?;
             h = (&n + (z * (&h - &n)?)?)?;
             outs.push(h.clone());
         }
@@ -123,7 +135,7 @@ impl MultiModalDecoder {
         let mu = raw.narrow(D::Minus1, 0, 2)?.broadcast_add(cv)?;
         let (lo, hi) = self.log_sigma;
         let sigma = raw.narrow(D::Minus1, 2, 2)?.clamp(lo, hi)?.exp()?;
-        let rho = (raw.narrow(D::Minus1, 4, 1)?.tanh()? * 0.99)?;
+        let rho = (fast_tanh(&raw.narrow(D::Minus1, 4, 1)?)? * 0.99)?;
         Ok(Tensor::cat(&[mu, sigma, rho], D::Minus1)?)
     }
 }

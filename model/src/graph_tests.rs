@@ -141,9 +141,10 @@ fn transitions_are_row_stochastic() {
     }
     // Plain GCN: symmetric.
     let s = symmetric_normalised(&a);
-    for i in 0..N_NODES {
-        for j in 0..N_NODES {
-            close(s[i][j], s[j][i], 1e-6);
+    let st = transpose(&s);
+    for (row, row_t) in s.iter().zip(&st) {
+        for (v, w) in row.iter().zip(row_t) {
+            close(*v, *w, 1e-6);
         }
     }
 }

@@ -10,6 +10,7 @@
 
 pub mod batch;
 pub mod config;
+pub mod cost;
 pub mod decoder;
 pub mod dgcn;
 pub mod encoder;

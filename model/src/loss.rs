@@ -118,7 +118,7 @@ mod tests {
         let traj = Tensor::new(&[[[0f32, 0.0, 1.0, 2.0, 0.5]]], &dev)?;
         let target = Tensor::new(&[[[1f32, 2.0]]], &dev)?;
         let v = nll_traj(&traj, &target)?.to_scalar::<f32>()?;
-        assert!((v - 3.053850).abs() < 1e-5, "{v}");
+        assert!((v - 3.05385).abs() < 1e-5, "{v}");
         // Negative rho flips the cross term: quad = 3, 3/1.5 = 2 -> 1.837877+0.693147-0.143841+2 = 4.387183.
         let traj = Tensor::new(&[[[0f32, 0.0, 1.0, 2.0, -0.5]]], &dev)?;
         let v = nll_traj(&traj, &target)?.to_scalar::<f32>()?;

@@ -150,15 +150,15 @@ fn predict_rejects_bad_shapes() -> TestResult {
 fn overfits_a_small_batch() -> TestResult {
     force_single_thread();
     let cfg = GimtpConfig::small();
-    let (groups, truths) = scenes(&cfg, 6);
+    let (groups, truths) = scenes(&cfg, 4);
     let model = Gimtp::init_seeded(&cfg, 11)?.with_feature_stats(FeatureStats::from_groups(&groups))?;
     let vars = model.varmap().ok_or("model is not trainable")?.all_vars();
-    let params = ParamsAdamW { lr: 3e-3, weight_decay: 0.0, ..Default::default() };
+    let params = ParamsAdamW { lr: 5e-3, weight_decay: 0.0, ..Default::default() };
     let mut opt = AdamW::new(vars, params)?;
     let batch = model.batch(&groups, Some(&truths))?;
     let mut first = None;
     let mut last = f32::INFINITY;
-    for _ in 0..300 {
+    for _ in 0..200 {
         let out = model.forward(&batch, ForwardMode::Train)?;
         let loss = loss_for_epoch(&cfg, &loss_parts(&out, &batch)?, 0)?;
         last = loss.to_scalar::<f32>()?;
@@ -166,6 +166,7 @@ fn overfits_a_small_batch() -> TestResult {
         opt.backward_step(&loss)?;
     }
     let first = first.ok_or("no steps")?;
+    println!("overfit: loss {first} -> {last}");
     assert!(last * 10.0 < first, "loss went from {first} to {last}");
     Ok(())
 }

@@ -41,7 +41,7 @@ pub fn scene(cfg: &GimtpConfig, k: usize) -> (GroupInput, GroupTruth) {
             if *slot == 1 && k % 2 == 1 {
                 continue;
             }
-            if *slot == 7 && k % 4 == 0 && step < t / 2 {
+            if *slot == 7 && k.is_multiple_of(4) && step < t / 2 {
                 continue;
             }
             g[*slot] = node(*dx, *dy, *dv, tau, if i == 1 { 1 } else { 0 });
