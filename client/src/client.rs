@@ -1,0 +1,485 @@
+//! The Rust client: connect, predict (blocking) and submit/poll (non-blocking).
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeBuilder;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use lanecast_schema::{Prediction, RequestHeader, ResponseHeader, ResponseStatus, VehicleGroup, PROTOCOL_VERSION};
+
+use crate::protocol::{
+    listener_name, ready_service_name, request_service_name, wake_service_name, Ipc, IoxResponse,
+    RequestResponseFactory, WaitStrategy, DEFAULT_SERVICE,
+};
+
+type IoxClient = iceoryx2::port::client::Client<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
+type Pending =
+    iceoryx2::pending_response::PendingResponse<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
+
+/// How often a blocked wait wakes up to look after the connection.
+const BLOCK_SLICE: Duration = Duration::from_millis(50);
+
+/// Builder-style configuration of a [`Client`].
+///
+/// ```no_run
+/// use lanecast_client::{Client, ClientConfig, WaitStrategy};
+/// let client = Client::connect(ClientConfig::new().service("lanecast").wait_strategy(WaitStrategy::Block));
+/// ```
+#[derive(Debug, Clone)]
+pub struct ClientConfig {
+    service: String,
+    max_groups_per_request: usize,
+    max_in_flight: usize,
+    wait: WaitStrategy,
+    budget: Duration,
+}
+
+impl Default for ClientConfig {
+    fn default() -> Self {
+        Self {
+            service: DEFAULT_SERVICE.to_string(),
+            max_groups_per_request: 64,
+            max_in_flight: 4,
+            wait: WaitStrategy::Block,
+            budget: Duration::ZERO,
+        }
+    }
+}
+
+impl ClientConfig {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Base service name the daemon serves (default `lanecast`).
+    pub fn service(mut self, name: &str) -> Self {
+        self.service = name.to_string();
+        self
+    }
+
+    /// Largest number of groups one request of this client carries (sizes its shared memory).
+    /// Must not exceed the daemon's `max_groups_per_request`.
+    pub fn max_groups_per_request(mut self, n: usize) -> Self {
+        self.max_groups_per_request = n.max(1);
+        self
+    }
+
+    /// Requests this client may have in flight at once (`submit` without `poll`).
+    /// Must not exceed the daemon's `max_requests_per_client`.
+    pub fn max_in_flight(mut self, n: usize) -> Self {
+        self.max_in_flight = n.max(1);
+        self
+    }
+
+    /// How [`Client::predict`] waits for its response.
+    pub fn wait_strategy(mut self, wait: WaitStrategy) -> Self {
+        self.wait = wait;
+        self
+    }
+
+    /// How long the groups may wait in the daemon before their answer is useless
+    /// (`Duration::ZERO`, the default, means no deadline).
+    pub fn budget(mut self, budget: Duration) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    pub fn service_name(&self) -> &str {
+        &self.service
+    }
+}
+
+/// Everything a client call can fail with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ClientError {
+    /// No daemon serves this service name (never started, stopped, or died).
+    NoDaemon { service: String, detail: String },
+    /// The daemon did not answer in time. It may be overloaded or have died.
+    Timeout { service: String, timeout: Duration },
+    /// A request with no groups, or more than the configured maximum.
+    BadRequest(String),
+    /// A limit of this client or of the daemon was hit; the text says which and how to raise it.
+    Limit(String),
+    /// The daemon rejected the whole request (protocol mismatch, too many groups).
+    Rejected { status: u32, detail: String },
+    /// An unknown ticket was polled.
+    UnknownTicket(u64),
+    /// An iceoryx2 operation failed.
+    Transport(String),
+}
+
+impl std::fmt::Display for ClientError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NoDaemon { service, detail } => {
+                write!(f, "no lanecastd serves '{service}' (start it with `lanecastd --service {service}`): {detail}")
+            }
+            Self::Timeout { service, timeout } => {
+                write!(f, "lanecastd on '{service}' did not answer within {timeout:?} (overloaded or hung)")
+            }
+            Self::BadRequest(m) => write!(f, "bad request: {m}"),
+            Self::Limit(m) => write!(f, "limit reached: {m}"),
+            Self::Rejected { status, detail } => write!(f, "request rejected by lanecastd (status {status}): {detail}"),
+            Self::UnknownTicket(t) => write!(f, "no request in flight with ticket {t}"),
+            Self::Transport(m) => write!(f, "iceoryx2 transport error: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for ClientError {}
+
+/// Handle of a submitted request, to [`Client::poll`] or [`Client::wait`] on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Ticket(pub u64);
+
+/// A response read in place from shared memory: one [`Prediction`] per requested group, in
+/// request order. Dereferences to `[Prediction]`; the memory is released when it is dropped.
+#[derive(Debug)]
+pub struct ResponseView {
+    response: IoxResponse,
+}
+
+impl ResponseView {
+    pub fn header(&self) -> &ResponseHeader {
+        self.response.user_header()
+    }
+
+    pub fn predictions(&self) -> &[Prediction] {
+        self.response.payload()
+    }
+
+    pub fn request_id(&self) -> u64 {
+        self.header().request_id
+    }
+}
+
+impl std::ops::Deref for ResponseView {
+    type Target = [Prediction];
+    fn deref(&self) -> &[Prediction] {
+        self.predictions()
+    }
+}
+
+struct InFlight {
+    ticket: u64,
+    n_groups: usize,
+    pending: Pending,
+}
+
+/// The iceoryx2 ports of one connection; dropped as a whole when the daemon is gone.
+struct Connection {
+    // Field order is drop order: ports before services before the node.
+    in_flight: VecDeque<InFlight>,
+    client: IoxClient,
+    waker: Notifier<Ipc>,
+    listener: Listener<Ipc>,
+    service: RequestResponseFactory,
+    _wake: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    _ready: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    node: Node<Ipc>,
+}
+
+/// A connection to `lanecastd`. Not `Send` (iceoryx2 ports are not): one client per thread.
+///
+/// After the daemon restarts, the same client works again: a call that finds the daemon gone
+/// drops the connection and the next call connects anew.
+pub struct Client {
+    config: ClientConfig,
+    conn: Option<Connection>,
+    next_ticket: u64,
+}
+
+impl std::fmt::Debug for Client {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Client")
+            .field("config", &self.config)
+            .field("connected", &self.conn.is_some())
+            .field("next_ticket", &self.next_ticket)
+            .finish()
+    }
+}
+
+fn transport(what: &str, e: impl std::fmt::Debug) -> ClientError {
+    ClientError::Transport(format!("{what}: {e:?}"))
+}
+
+impl Connection {
+    fn open(config: &ClientConfig) -> Result<Self, ClientError> {
+        let base = &config.service;
+        let no_daemon = |detail: String| ClientError::NoDaemon { service: base.clone(), detail };
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| transport("creating the iceoryx2 node", e))?;
+        // Dead peers (a daemon killed with -9) would otherwise look alive until someone cleans up.
+        let _ = node.try_cleanup_dead_nodes();
+        let name = |s: String| ServiceName::new(&s).map_err(|e| ClientError::BadRequest(format!("service name '{s}': {e:?}")));
+        let service = node
+            .service_builder(&name(request_service_name(base))?)
+            .request_response::<[VehicleGroup], [Prediction]>()
+            .request_user_header::<RequestHeader>()
+            .response_user_header::<ResponseHeader>()
+            .open()
+            .map_err(|e| no_daemon(format!("opening the request service failed ({e:?})")))?;
+        if service.dynamic_config().number_of_servers() == 0 {
+            return Err(no_daemon("the service exists but has no server".into()));
+        }
+        let client = service
+            .client_builder()
+            .initial_max_slice_len(config.max_groups_per_request)
+            .allocation_strategy(AllocationStrategy::Static)
+            .max_active_requests(config.max_in_flight)
+            .create()
+            .map_err(|e| {
+                ClientError::Limit(format!(
+                    "creating a client port failed ({e:?}): the daemon's max_clients or \
+                     max_requests_per_client may be too small for max_in_flight {}",
+                    config.max_in_flight
+                ))
+            })?;
+        let wake = node
+            .service_builder(&name(wake_service_name(base))?)
+            .event()
+            .open()
+            .map_err(|e| no_daemon(format!("opening the wake-up service failed ({e:?})")))?;
+        let waker = wake.notifier_builder().create().map_err(|e| {
+            ClientError::Limit(format!("creating a notifier failed ({e:?}): raise the daemon's max_clients"))
+        })?;
+        let ready = node
+            .service_builder(&name(ready_service_name(base))?)
+            .event()
+            .open()
+            .map_err(|e| no_daemon(format!("opening the response event service failed ({e:?})")))?;
+        let port_name = PortName::new(&listener_name(client.id().value()))
+            .map_err(|e| transport("listener name", e))?;
+        let listener = ready.listener_builder().name(&port_name).create().map_err(|e| {
+            ClientError::Limit(format!("creating a listener failed ({e:?}): raise the daemon's max_clients"))
+        })?;
+        Ok(Self { in_flight: VecDeque::new(), client, waker, listener, service, _wake: wake, _ready: ready, node })
+    }
+
+    /// After a timeout: is a daemon still there?
+    fn daemon_alive(&self) -> bool {
+        let _ = self.node.try_cleanup_dead_nodes();
+        self.service.dynamic_config().number_of_servers() > 0
+    }
+}
+
+impl Client {
+    /// Connects to the daemon serving `config.service`; fails with [`ClientError::NoDaemon`]
+    /// when none does.
+    pub fn connect(config: ClientConfig) -> Result<Self, ClientError> {
+        let conn = Connection::open(&config)?;
+        Ok(Self { config, conn: Some(conn), next_ticket: 1 })
+    }
+
+    pub fn config(&self) -> &ClientConfig {
+        &self.config
+    }
+
+    /// Whether the client currently holds a connection (it reconnects lazily).
+    pub fn is_connected(&self) -> bool {
+        self.conn.is_some()
+    }
+
+    fn connection(&mut self) -> Result<&mut Connection, ClientError> {
+        if self.conn.is_none() {
+            self.conn = Some(Connection::open(&self.config)?);
+        }
+        self.conn.as_mut().ok_or_else(|| transport("connection", "missing"))
+    }
+
+    /// Sends `groups` and waits up to `timeout` for their predictions.
+    ///
+    /// The groups are written straight into the loaned shared-memory request and the
+    /// predictions are read in place from the returned view.
+    pub fn predict(&mut self, groups: &[VehicleGroup], timeout: Duration) -> Result<ResponseView, ClientError> {
+        let ticket = self.submit(groups)?;
+        self.wait(ticket, timeout)
+    }
+
+    /// Sends `groups` without waiting; pair with [`Client::poll`] or [`Client::wait`].
+    pub fn submit(&mut self, groups: &[VehicleGroup]) -> Result<Ticket, ClientError> {
+        self.submit_raw(groups.len(), |i| groups[i], |_, _| {})
+    }
+
+    /// Like [`Client::submit`], but `fill(i, group)` writes group `i` directly into shared
+    /// memory (each slot starts as `VehicleGroup::default()`).
+    pub fn submit_with(
+        &mut self,
+        n_groups: usize,
+        fill: impl FnMut(usize, &mut VehicleGroup),
+    ) -> Result<Ticket, ClientError> {
+        self.submit_raw(n_groups, |_| VehicleGroup::default(), fill)
+    }
+
+    fn submit_raw(
+        &mut self,
+        n_groups: usize,
+        init: impl FnMut(usize) -> VehicleGroup,
+        mut fill: impl FnMut(usize, &mut VehicleGroup),
+    ) -> Result<Ticket, ClientError> {
+        let max = self.config.max_groups_per_request;
+        if n_groups == 0 || n_groups > max {
+            return Err(ClientError::BadRequest(format!(
+                "{n_groups} groups in one request; this client allows 1 to {max} \
+                 (ClientConfig::max_groups_per_request)"
+            )));
+        }
+        let ticket = self.next_ticket;
+        let budget_ns = self.config.budget.as_nanos().min(u64::MAX as u128) as u64;
+        let max_in_flight = self.config.max_in_flight;
+        let conn = self.connection()?;
+        if conn.in_flight.len() >= max_in_flight {
+            return Err(ClientError::Limit(format!(
+                "{max_in_flight} requests already in flight: poll them first or raise \
+                 ClientConfig::max_in_flight"
+            )));
+        }
+        let result = (|| {
+            let request = conn.client.loan_slice_uninit(n_groups).map_err(|e| match e {
+                iceoryx2::port::LoanError::ExceedsMaxLoans | iceoryx2::port::LoanError::OutOfMemory => {
+                    ClientError::Limit(format!("loaning a request failed ({e:?}): too many requests in flight"))
+                }
+                e => transport("loaning a request", e),
+            })?;
+            let mut request = request.write_from_fn(init);
+            for (i, slot) in request.payload_mut().iter_mut().enumerate() {
+                fill(i, slot);
+            }
+            *request.user_header_mut() =
+                RequestHeader { protocol_version: PROTOCOL_VERSION, reserved: 0, request_id: ticket, budget_ns };
+            let pending = request.send().map_err(|e| match e {
+                iceoryx2::port::client::RequestSendError::ExceedsMaxActiveRequests => ClientError::Limit(
+                    "the daemon's max_requests_per_client is reached: poll responses first".into(),
+                ),
+                e => transport("sending a request", e),
+            })?;
+            if pending.number_of_server_connections() == 0 {
+                return Err(ClientError::NoDaemon {
+                    service: String::new(),
+                    detail: "the request reached no server".into(),
+                });
+            }
+            conn.waker.notify().map_err(|e| transport("waking the daemon", e))?;
+            conn.in_flight.push_back(InFlight { ticket, n_groups, pending });
+            Ok(())
+        })();
+        match result {
+            Ok(()) => {
+                self.next_ticket += 1;
+                Ok(Ticket(ticket))
+            }
+            Err(ClientError::NoDaemon { detail, .. }) => {
+                self.conn = None;
+                Err(ClientError::NoDaemon { service: self.config.service.clone(), detail })
+            }
+            Err(e @ ClientError::Transport(_)) => {
+                self.conn = None;
+                Err(e)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Non-blocking: the response of `ticket` if it has arrived.
+    pub fn poll(&mut self, ticket: Ticket) -> Result<Option<ResponseView>, ClientError> {
+        let conn = self.conn.as_mut().ok_or(ClientError::UnknownTicket(ticket.0))?;
+        let idx = conn.in_flight.iter().position(|f| f.ticket == ticket.0).ok_or(ClientError::UnknownTicket(ticket.0))?;
+        let received = conn.in_flight[idx].pending.receive();
+        match received {
+            Ok(Some(response)) => {
+                let n_groups = conn.in_flight[idx].n_groups;
+                conn.in_flight.remove(idx);
+                check_response(response, ticket.0, n_groups).map(Some)
+            }
+            Ok(None) => Ok(None),
+            Err(e) => {
+                self.conn = None;
+                Err(transport("receiving a response", e))
+            }
+        }
+    }
+
+    /// Waits up to `timeout` for the response of `ticket`, with the configured wait strategy.
+    pub fn wait(&mut self, ticket: Ticket, timeout: Duration) -> Result<ResponseView, ClientError> {
+        let start = Instant::now();
+        let spin_budget = self.config.wait.spin_budget();
+        loop {
+            if let Some(view) = self.poll(ticket)? {
+                return Ok(view);
+            }
+            let elapsed = start.elapsed();
+            if elapsed >= timeout {
+                return Err(self.timed_out(ticket, timeout));
+            }
+            let spinning = match spin_budget {
+                None => true,
+                Some(budget) => elapsed < budget,
+            };
+            let conn = self.conn.as_ref().ok_or(ClientError::UnknownTicket(ticket.0))?;
+            if spinning {
+                // Drain wake-ups so a later blocking wait does not return at once for nothing.
+                let _ = conn.listener.try_wait(|_| {});
+                std::hint::spin_loop();
+                std::thread::yield_now();
+            } else {
+                let slice = (timeout - elapsed).min(BLOCK_SLICE);
+                conn.listener.timed_wait(|_| {}, slice).map_err(|e| transport("waiting for a response", e))?;
+            }
+        }
+    }
+
+    fn timed_out(&mut self, ticket: Ticket, timeout: Duration) -> ClientError {
+        let service = self.config.service.clone();
+        let Some(conn) = self.conn.as_mut() else { return ClientError::UnknownTicket(ticket.0) };
+        conn.in_flight.retain(|f| f.ticket != ticket.0);
+        if conn.daemon_alive() {
+            ClientError::Timeout { service, timeout }
+        } else {
+            self.conn = None;
+            ClientError::NoDaemon { service, detail: format!("no answer within {timeout:?}; the daemon is gone") }
+        }
+    }
+
+    /// Forgets a submitted request whose answer is no longer wanted.
+    pub fn cancel(&mut self, ticket: Ticket) {
+        if let Some(conn) = self.conn.as_mut() {
+            conn.in_flight.retain(|f| f.ticket != ticket.0);
+        }
+    }
+
+    /// Requests submitted and not yet answered.
+    pub fn in_flight(&self) -> usize {
+        self.conn.as_ref().map_or(0, |c| c.in_flight.len())
+    }
+}
+
+fn check_response(response: IoxResponse, ticket: u64, n_groups: usize) -> Result<ResponseView, ClientError> {
+    let header = *response.user_header();
+    if header.status != ResponseStatus::Ok as u32 {
+        let detail = match header.status {
+            s if s == ResponseStatus::ProtocolMismatch as u32 => {
+                format!("protocol version mismatch: client {PROTOCOL_VERSION}, daemon {}", header.protocol_version)
+            }
+            s if s == ResponseStatus::TooManyGroups as u32 => {
+                format!("{n_groups} groups exceed the daemon's max_groups_per_request")
+            }
+            _ => "unknown status".into(),
+        };
+        return Err(ClientError::Rejected { status: header.status, detail });
+    }
+    if header.request_id != ticket || response.payload().len() != n_groups {
+        return Err(transport(
+            "response does not match its request",
+            format!(
+                "id {} (want {ticket}), {} predictions (want {n_groups})",
+                header.request_id,
+                response.payload().len()
+            ),
+        ));
+    }
+    Ok(ResponseView { response })
+}

@@ -1,0 +1,249 @@
+//! The frame builder: tracked objects at each tick -> [`VehicleGroup`]s.
+//!
+//! Slots are chosen at the current (last) tick from lane assignment and longitudinal order
+//! (ARCHITECTURE.md slot order); each slot's vehicle is then followed back through the history
+//! ring buffer by its track id, so a slot's history is the history of the vehicle that holds
+//! the slot now. Positions and velocities are copied as given: the daemon moves the origin to
+//! the target at the last step (the target-at-T frame of DESIGN.md section 3).
+
+use std::collections::VecDeque;
+
+use lanecast_schema::{slot, VehicleClass, VehicleGroup, VehicleState, N_NODES, T_MAX};
+
+/// One tracked object at one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackedObject {
+    /// Track id; must be non-zero (0 marks an empty slot on the wire).
+    pub id: u64,
+    /// Box centre in metres; x along the driving direction.
+    pub position: [f32; 2],
+    pub velocity: [f32; 2],
+    pub length: f32,
+    pub width: f32,
+    pub class: VehicleClass,
+    /// Lane index, increasing from left to right (the left neighbour lane of lane `k` is
+    /// `k - 1`).
+    pub lane: i32,
+}
+
+/// Settings of a [`FrameBuilder`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameBuilderConfig {
+    /// History steps kept and sent (the model's T, 16 by default; at most [`T_MAX`]).
+    pub history_len: usize,
+    /// Tick period in ns (the model's dt, 200 ms by default).
+    pub sample_period_ns: u64,
+    /// Neighbours farther than this along x are ignored.
+    pub max_range_m: f32,
+}
+
+impl Default for FrameBuilderConfig {
+    fn default() -> Self {
+        Self { history_len: 16, sample_period_ns: 200_000_000, max_range_m: 150.0 }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Tick {
+    timestamp_ns: u64,
+    objects: Vec<TrackedObject>,
+}
+
+/// Keeps the last `history_len` ticks and builds vehicle groups for chosen targets.
+#[derive(Debug, Clone)]
+pub struct FrameBuilder {
+    config: FrameBuilderConfig,
+    ticks: VecDeque<Tick>,
+}
+
+impl FrameBuilder {
+    pub fn new(mut config: FrameBuilderConfig) -> Self {
+        config.history_len = config.history_len.clamp(1, T_MAX);
+        Self { config, ticks: VecDeque::with_capacity(config.history_len) }
+    }
+
+    /// Adds the objects seen at one tick; the oldest tick falls out once the buffer is full.
+    pub fn push_tick(&mut self, timestamp_ns: u64, objects: &[TrackedObject]) {
+        if self.ticks.len() == self.config.history_len {
+            self.ticks.pop_front();
+        }
+        self.ticks.push_back(Tick { timestamp_ns, objects: objects.to_vec() });
+    }
+
+    /// Ticks held (at most `history_len`).
+    pub fn len(&self) -> usize {
+        self.ticks.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ticks.is_empty()
+    }
+
+    /// Whether a full history is held.
+    pub fn is_full(&self) -> bool {
+        self.ticks.len() == self.config.history_len
+    }
+
+    pub fn clear(&mut self) {
+        self.ticks.clear();
+    }
+
+    /// Track ids chosen for the 9 nodes at the current tick (0 for an empty slot), or `None`
+    /// when the target is not seen at the current tick.
+    pub fn assign_slots(&self, target_id: u64) -> Option<[u64; N_NODES]> {
+        let now = self.ticks.back()?;
+        let target = now.objects.iter().find(|o| o.id == target_id)?;
+        Some(assign_slots(target, &now.objects, self.config.max_range_m))
+    }
+
+    /// The group of `target_id` over the held history, oldest first. `None` when the target is
+    /// not seen at the current tick. Steps where the target is missing stay absent (the daemon
+    /// rejects such a group with a reason); a shorter history than the model's T is rejected
+    /// too, so callers usually wait for [`FrameBuilder::is_full`].
+    pub fn build(&self, target_id: u64, stream_id: u64, sequence: u64) -> Option<VehicleGroup> {
+        let node_ids = self.assign_slots(target_id)?;
+        let mut group = VehicleGroup {
+            stream_id,
+            target_id,
+            sequence,
+            sample_period_ns: self.config.sample_period_ns,
+            node_ids,
+            n_steps: self.ticks.len() as u32,
+            ..VehicleGroup::default()
+        };
+        for (step, tick) in self.ticks.iter().enumerate() {
+            group.timestamps_ns[step] = tick.timestamp_ns;
+            for (node, &id) in node_ids.iter().enumerate() {
+                if id == 0 {
+                    continue;
+                }
+                if let Some(o) = tick.objects.iter().find(|o| o.id == id) {
+                    group.states[step][node] = VehicleState::new(o.position, o.velocity, o.length, o.width, o.class);
+                }
+            }
+        }
+        Some(group)
+    }
+}
+
+/// Slot assignment at one tick (ARCHITECTURE.md): per neighbour lane (-1 left, 0 own, +1 right)
+/// the nearest vehicle ahead, alongside (longitudinal overlap with the target) and behind.
+/// In the target's own lane there is no "alongside": overlapping vehicles count by the sign of
+/// their offset.
+pub fn assign_slots(target: &TrackedObject, objects: &[TrackedObject], max_range_m: f32) -> [u64; N_NODES] {
+    // (lane offset, order) -> slot; order +1 ahead, 0 alongside, -1 behind.
+    fn slot_of(lane_offset: i32, order: i32) -> Option<usize> {
+        Some(match (lane_offset, order) {
+            (-1, 1) => slot::LEFT_PRECEDING,
+            (0, 1) => slot::PRECEDING,
+            (1, 1) => slot::RIGHT_PRECEDING,
+            (-1, 0) => slot::LEFT,
+            (1, 0) => slot::RIGHT,
+            (-1, -1) => slot::LEFT_FOLLOWING,
+            (0, -1) => slot::FOLLOWING,
+            (1, -1) => slot::RIGHT_FOLLOWING,
+            _ => return None,
+        })
+    }
+    let mut ids = [0u64; N_NODES];
+    let mut best = [f32::INFINITY; N_NODES];
+    ids[slot::TARGET] = target.id;
+    for o in objects.iter().filter(|o| o.id != target.id && o.id != 0) {
+        let lane_offset = o.lane - target.lane;
+        let dx = o.position[0] - target.position[0];
+        if lane_offset.abs() > 1 || !dx.is_finite() || dx.abs() > max_range_m {
+            continue;
+        }
+        let overlap = dx.abs() < 0.5 * (o.length + target.length);
+        let order = if lane_offset != 0 && overlap {
+            0
+        } else if dx >= 0.0 {
+            1
+        } else {
+            -1
+        };
+        if let Some(s) = slot_of(lane_offset, order) {
+            if dx.abs() < best[s] {
+                best[s] = dx.abs();
+                ids[s] = o.id;
+            }
+        }
+    }
+    ids
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn car(id: u64, x: f32, lane: i32) -> TrackedObject {
+        TrackedObject {
+            id,
+            position: [x, -3.5 * lane as f32],
+            velocity: [30.0, 0.0],
+            length: 4.5,
+            width: 1.8,
+            class: VehicleClass::Car,
+            lane,
+        }
+    }
+
+    #[test]
+    fn slots_follow_lane_and_longitudinal_order() {
+        let t = car(1, 100.0, 1);
+        let objects = [
+            t,
+            car(2, 130.0, 1), // preceding (nearest ahead in own lane)
+            car(3, 160.0, 1), // farther ahead: not chosen
+            car(4, 80.0, 1),  // following
+            car(5, 101.0, 0), // left, overlapping
+            car(6, 120.0, 0), // left-preceding
+            car(7, 70.0, 0),  // left-following
+            car(8, 98.0, 2),  // right, overlapping
+            car(9, 115.0, 2), // right-preceding
+            car(10, 60.0, 2), // right-following
+            car(11, 50.0, 2), // farther behind: not chosen
+            car(12, 100.0, 3), // two lanes away: ignored
+        ];
+        let ids = assign_slots(&t, &objects, 150.0);
+        assert_eq!(ids, [1, 6, 2, 9, 5, 8, 7, 4, 10]);
+    }
+
+    #[test]
+    fn empty_slots_and_range() {
+        let t = car(1, 0.0, 0);
+        let ids = assign_slots(&t, &[t, car(2, 500.0, 0), car(3, -20.0, 1)], 150.0);
+        assert_eq!(ids, [1, 0, 0, 0, 0, 0, 0, 0, 3]);
+    }
+
+    #[test]
+    fn ring_buffer_keeps_last_ticks_oldest_first() {
+        let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 3, ..Default::default() });
+        for k in 0..5u64 {
+            let x = 6.0 * k as f32;
+            fb.push_tick(1_000 + k * 200_000_000, &[car(1, x, 0), car(2, x + 20.0, 0)]);
+        }
+        assert!(fb.is_full());
+        let g = fb.build(1, 7, 42).expect("target present");
+        assert_eq!((g.n_steps, g.stream_id, g.target_id, g.sequence), (3, 7, 1, 42));
+        assert_eq!(&g.timestamps_ns[..3], &[1_000 + 400_000_000, 1_000 + 600_000_000, 1_000 + 800_000_000]);
+        assert_eq!(g.states[0][0].position[0], 12.0);
+        assert_eq!(g.states[2][0].position[0], 24.0);
+        assert_eq!(g.states[2][slot::PRECEDING].position[0], 44.0);
+        assert_eq!(g.node_ids[slot::PRECEDING], 2);
+        assert!(!g.states[0][slot::FOLLOWING].is_present());
+    }
+
+    #[test]
+    fn slot_history_follows_the_current_holder() {
+        let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 2, ..Default::default() });
+        // At tick 0 only vehicle 3 is ahead; at tick 1 vehicle 2 cuts in between.
+        fb.push_tick(0, &[car(1, 0.0, 0), car(3, 40.0, 0), car(2, 20.0, 1)]);
+        fb.push_tick(200_000_000, &[car(1, 6.0, 0), car(3, 46.0, 0), car(2, 26.0, 0)]);
+        let g = fb.build(1, 0, 0).expect("target present");
+        assert_eq!(g.node_ids[slot::PRECEDING], 2);
+        // The preceding slot's history is vehicle 2's, from when it was still in the right lane.
+        assert_eq!(g.states[0][slot::PRECEDING].position, [20.0, -3.5]);
+        assert!(fb.build(99, 0, 0).is_none());
+    }
+}

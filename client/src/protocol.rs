@@ -1,0 +1,135 @@
+//! What `lanecastd` and its clients agree on beyond the schema's wire types: the event
+//! services of the wake-up protocol, the name of each client's listener, the iceoryx2 port
+//! types, and the daemon's status record.
+//!
+//! The protocol (DESIGN.md section 5):
+//! 1. the client sends a request on [`request_service_name`] and notifies [`wake_service_name`];
+//! 2. the daemon wakes on its listener there, drains every pending request, runs the groups as
+//!    one batch, responds, and notifies only the requesting client's listener on
+//!    [`ready_service_name`]; that listener is named [`listener_name`] of the client port id
+//!    (which the daemon reads from the request's origin), so no user header field is needed.
+
+use iceoryx2::prelude::*;
+use lanecast_schema::{Prediction, RequestHeader, ResponseHeader, VehicleGroup};
+
+pub use lanecast_schema::{request_service_name, status_service_name, wake_service_name, DEFAULT_SERVICE};
+
+/// Event service on which the daemon wakes a client whose response is ready.
+pub fn ready_service_name(base: &str) -> String {
+    format!("{base}/ready")
+}
+
+/// Name of the listener port of the client whose client port has the id `client_port_id`.
+pub fn listener_name(client_port_id: u128) -> String {
+    format!("lc{client_port_id:032x}")
+}
+
+/// The iceoryx2 service flavour every lanecast port uses (inter-process, ports not `Send`).
+pub type Ipc = ipc::Service;
+
+/// Request-response port factory of a lanecast service.
+pub type RequestResponseFactory = iceoryx2::service::port_factory::request_response::PortFactory<
+    Ipc,
+    [VehicleGroup],
+    RequestHeader,
+    [Prediction],
+    ResponseHeader,
+>;
+
+/// A received response: predictions read in place from shared memory.
+pub type IoxResponse = iceoryx2::response::Response<Ipc, [Prediction], ResponseHeader>;
+
+/// Wait strategy of the daemon's server loop or of a client waiting for its response.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitStrategy {
+    /// Busy-poll. Lowest latency; burns a core. Avoid on machines with few cores.
+    Spin,
+    /// Sleep on the iceoryx2 listener until notified.
+    Block,
+    /// Busy-poll for up to `spin_us` microseconds, then block.
+    Hybrid { spin_us: u32 },
+}
+
+impl WaitStrategy {
+    /// Wire code used in [`DaemonStatus::wait_strategy`].
+    pub fn code(&self) -> u32 {
+        match self {
+            Self::Spin => 0,
+            Self::Block => 1,
+            Self::Hybrid { .. } => 2,
+        }
+    }
+
+    pub fn spin_budget(&self) -> Option<std::time::Duration> {
+        match *self {
+            Self::Spin => None,
+            Self::Block => Some(std::time::Duration::ZERO),
+            Self::Hybrid { spin_us } => Some(std::time::Duration::from_micros(spin_us as u64)),
+        }
+    }
+}
+
+impl std::fmt::Display for WaitStrategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Spin => write!(f, "spin"),
+            Self::Block => write!(f, "block"),
+            Self::Hybrid { spin_us } => write!(f, "hybrid({spin_us}us)"),
+        }
+    }
+}
+
+impl std::str::FromStr for WaitStrategy {
+    type Err = String;
+    /// `spin`, `block`, `hybrid` (50 us) or `hybrid:<us>`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "spin" => Ok(Self::Spin),
+            "block" => Ok(Self::Block),
+            "hybrid" => Ok(Self::Hybrid { spin_us: 50 }),
+            other => match other.strip_prefix("hybrid:").map(str::parse::<u32>) {
+                Some(Ok(spin_us)) => Ok(Self::Hybrid { spin_us }),
+                _ => Err(format!("unknown wait strategy '{s}': use spin, block, hybrid or hybrid:<us>")),
+            },
+        }
+    }
+}
+
+/// Indices of [`DaemonStatus::rejects`]: the per-group [`lanecast_schema::Status`] values.
+pub const REJECT_REASONS: [&str; 6] = ["ok", "invalid", "deadline_exceeded", "overloaded", "model_not_ready", "internal"];
+
+/// The daemon's status record, published on [`status_service_name`] at least once a second.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("lanecast::DaemonStatus")]
+pub struct DaemonStatus {
+    pub protocol_version: u32,
+    /// [`WaitStrategy::code`].
+    pub wait_strategy: u32,
+    /// Hash of the weights (or of the config for the built-in initialisation).
+    pub model_version: u64,
+    pub config_hash: u64,
+    pub pid: u64,
+    pub uptime_ns: u64,
+    pub requests: u64,
+    pub groups: u64,
+    /// Groups per [`lanecast_schema::Status`]: index 0 ok, 1 invalid, 2 deadline exceeded,
+    /// 3 overloaded, 4 model not ready, 5 internal.
+    pub groups_by_status: [u64; 6],
+    /// Requests rejected as a whole: index 1 protocol mismatch, 2 too many groups.
+    pub requests_rejected: [u64; 3],
+    /// Responses that could not be delivered (client gone, buffer full).
+    pub responses_lost: u64,
+    pub batches: u64,
+    /// Daemon-side latency (receive to response sent) over the recent window, in ns.
+    pub latency_p50_ns: u64,
+    pub latency_p99_ns: u64,
+    pub latency_max_ns: u64,
+    /// Forward-pass time per batch over the recent window, in ns.
+    pub compute_p50_ns: u64,
+    pub compute_p99_ns: u64,
+    pub max_batch: u32,
+    pub max_clients: u32,
+    pub max_groups_per_request: u32,
+    pub connected_clients: u32,
+}
