@@ -1,0 +1,99 @@
+//! Daemon configuration: defaults, a TOML file (`--config`), then command-line flags.
+
+use std::path::PathBuf;
+
+use lanecast_client::WaitStrategy;
+use serde::Deserialize;
+
+/// Everything `lanecastd` can be configured with. Every field has a default, so a TOML file
+/// may set any subset:
+///
+/// ```toml
+/// service = "lanecast"
+/// wait = "hybrid:50"        # spin | block | hybrid | hybrid:<spin budget in us>
+/// max_batch = 64            # groups per forward pass
+/// max_clients = 16
+/// max_requests_per_client = 4
+/// max_groups_per_request = 64
+/// max_queue_groups = 256    # groups taken at one wake-up; beyond, `overloaded`
+/// compute_threads = 1
+/// weights = "weights/default.safetensors"   # optional
+/// ```
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DaemonConfig {
+    pub service: String,
+    /// Wait strategy as text; see [`DaemonConfig::wait_strategy`].
+    pub wait: String,
+    pub max_batch: usize,
+    pub max_clients: usize,
+    pub max_requests_per_client: usize,
+    pub max_groups_per_request: usize,
+    pub max_queue_groups: usize,
+    /// Threads of candle's CPU kernels (0 = candle's default, one per physical core).
+    pub compute_threads: usize,
+    pub weights: Option<PathBuf>,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        Self {
+            service: lanecast_schema::DEFAULT_SERVICE.to_string(),
+            wait: "hybrid:50".to_string(),
+            max_batch: 64,
+            max_clients: 16,
+            max_requests_per_client: 4,
+            max_groups_per_request: 64,
+            max_queue_groups: 256,
+            compute_threads: 1,
+            weights: None,
+        }
+    }
+}
+
+impl DaemonConfig {
+    pub fn from_toml_file(path: &std::path::Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("reading config file {}: {e}", path.display()))?;
+        toml::from_str(&text).map_err(|e| anyhow::anyhow!("config file {}: {e}", path.display()))
+    }
+
+    pub fn wait_strategy(&self) -> anyhow::Result<WaitStrategy> {
+        self.wait.parse().map_err(|e: String| anyhow::anyhow!(e))
+    }
+
+    /// Rejects values the server cannot work with, saying which limit is wrong.
+    pub fn check(&self) -> anyhow::Result<()> {
+        self.wait_strategy()?;
+        let positive = [
+            ("max_batch", self.max_batch),
+            ("max_clients", self.max_clients),
+            ("max_requests_per_client", self.max_requests_per_client),
+            ("max_groups_per_request", self.max_groups_per_request),
+            ("max_queue_groups", self.max_queue_groups),
+        ];
+        if let Some((name, _)) = positive.iter().find(|(_, v)| *v == 0) {
+            anyhow::bail!("{name} must be at least 1");
+        }
+        if self.service.is_empty() {
+            anyhow::bail!("service name must not be empty");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_subset_and_defaults() {
+        let c: DaemonConfig = toml::from_str("service = \"x\"\nwait = \"block\"\nmax_batch = 8\n").expect("parses");
+        assert_eq!(c.service, "x");
+        assert_eq!(c.max_batch, 8);
+        assert_eq!(c.max_clients, DaemonConfig::default().max_clients);
+        assert_eq!(c.wait_strategy().expect("valid"), WaitStrategy::Block);
+        assert!(toml::from_str::<DaemonConfig>("bogus = 1").is_err());
+        assert!(DaemonConfig { max_batch: 0, ..Default::default() }.check().is_err());
+    }
+}

@@ -1,0 +1,105 @@
+//! `lanecastd` binary: parse flags, load the model, serve until SIGINT/SIGTERM.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Parser;
+use lanecastd::{DaemonConfig, Engine, Server};
+use tracing::info;
+
+/// Serves GIMTP trajectory predictions over iceoryx2 shared memory.
+///
+/// Without --weights the daemon runs the weights embedded in the binary; until trained
+/// weights ship, that is an UNTRAINED deterministic initialisation (predictions not meaningful).
+#[derive(Debug, Parser)]
+#[command(name = "lanecastd", version)]
+struct Args {
+    /// TOML config file (flags override it).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// safetensors weights file written by the model crate.
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Base iceoryx2 service name.
+    #[arg(long)]
+    service: Option<String>,
+    /// spin | block | hybrid | hybrid:<spin budget in us>.
+    #[arg(long)]
+    wait: Option<String>,
+    /// Groups per forward pass.
+    #[arg(long)]
+    max_batch: Option<usize>,
+    #[arg(long)]
+    max_clients: Option<usize>,
+    /// Requests in flight per client.
+    #[arg(long)]
+    max_requests_per_client: Option<usize>,
+    #[arg(long)]
+    max_groups_per_request: Option<usize>,
+    /// Groups taken at one wake-up; the rest get `overloaded`.
+    #[arg(long)]
+    max_queue_groups: Option<usize>,
+    /// Threads for candle's CPU kernels (0 = one per physical core).
+    #[arg(long)]
+    compute_threads: Option<usize>,
+}
+
+fn config_from(args: &Args) -> anyhow::Result<DaemonConfig> {
+    let mut c = match &args.config {
+        Some(path) => DaemonConfig::from_toml_file(path)?,
+        None => DaemonConfig::default(),
+    };
+    macro_rules! set {
+        ($($field:ident),*) => { $( if let Some(v) = &args.$field { c.$field = v.clone().into(); } )* };
+    }
+    set!(service, wait, max_batch, max_clients, max_requests_per_client, max_groups_per_request, max_queue_groups, compute_threads);
+    if args.weights.is_some() {
+        c.weights = args.weights.clone();
+    }
+    c.check()?;
+    Ok(c)
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let args = Args::parse();
+    let config = config_from(&args)?;
+    if config.compute_threads > 0 {
+        // candle reads these on every CPU kernel; set them before any other thread exists.
+        let n = config.compute_threads.to_string();
+        std::env::set_var("RAYON_NUM_THREADS", &n);
+        std::env::set_var("CANDLE_NUM_THREADS", &n);
+    }
+    let engine = Engine::load(config.weights.as_deref()).context("loading the model")?;
+    let cfg = engine.config();
+    let summary = format!(
+        "model {} (version {:016x}, config {:016x}: T={} F={} dt={}s)",
+        engine.source(),
+        engine.model_version(),
+        cfg.config_hash(),
+        cfg.t_hist,
+        cfg.f_fut,
+        cfg.dt
+    );
+    let mut server = Server::new(config.clone(), Some(engine))?;
+    info!(
+        "lanecastd serving '{}' with wait strategy {}: {summary}, \
+         max_batch {}, max_clients {}, max_groups_per_request {}, compute_threads {}",
+        config.service,
+        server.wait_strategy(),
+        config.max_batch,
+        config.max_clients,
+        config.max_groups_per_request,
+        config.compute_threads,
+    );
+    server.run()?;
+    info!("lanecastd stopped");
+    Ok(())
+}
