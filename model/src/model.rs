@@ -85,6 +85,7 @@ pub struct Gimtp {
     cfg: GimtpConfig,
     device: Device,
     layers: Layers,
+    infer_layers: Layers,
     stats: FeatureStats,
     stats_mean: Tensor,
     stats_inv_std: Tensor,
@@ -116,6 +117,12 @@ impl Gimtp {
             params.push((name, t));
         }
         let device = vb.device().clone();
+        // Inference runs on detached views of the same storage: no backprop graph is recorded
+        // (trainable Vars would keep every intermediate alive), yet optimiser updates, which
+        // write into the Vars' storage in place, are seen at once.
+        let detached: std::collections::HashMap<String, Tensor> =
+            params.iter().map(|(k, t)| (k.clone(), t.detach())).collect();
+        let infer_layers = Layers::new(cfg, &VarBuilder::from_tensors(detached, DType::F32, &device))?;
         let stats = FeatureStats::default();
         let times: Vec<f32> = (1..=cfg.f_fut).map(|k| k as f32 * cfg.dt).collect();
         Ok(Self {
@@ -129,6 +136,7 @@ impl Gimtp {
             cv_times: Tensor::from_vec(times, (1, 1, cfg.f_fut, 1), &device)?,
             cfg: cfg.clone(),
             layers,
+            infer_layers,
             params,
             varmap: None,
             provenance: BTreeMap::new(),
@@ -209,14 +217,20 @@ impl Gimtp {
             .broadcast_mul(&batch.mask)?)
     }
 
-    /// The full network on tensors (eq. 13-30). See [`ForwardMode`].
+    /// The full network on tensors (eq. 13-30). See [`ForwardMode`]. `Train` records the
+    /// backprop graph through the trainable parameters; `Predict` runs on detached parameters
+    /// (no gradients, much less memory traffic).
     pub fn forward(&self, batch: &Batch, mode: ForwardMode) -> Result<ForwardOutput> {
         let cfg = &self.cfg;
+        let layers = match mode {
+            ForwardMode::Train => &self.layers,
+            ForwardMode::Predict => &self.infer_layers,
+        };
         let x = self.normalise(batch)?;
         let (b, t, n, _) = x.dims4()?;
-        let h_t = self.layers.hist_encoder.forward(&x, &batch.supports)?;
+        let h_t = layers.hist_encoder.forward(&x, &batch.supports)?;
         let present_now = batch.mask.narrow(1, t - 1, 1)?; // (B, 1, N, 1)
-        let (h_f, future_states) = match &self.layers.future_encoder {
+        let (h_f, future_states) = match &layers.future_encoder {
             Some(enc) => {
                 let (h_f, s) = enc.forward(&x, &batch.supports, &present_now)?;
                 (Some(h_f), Some(self.denormalise_states(&s)?))
@@ -225,7 +239,7 @@ impl Gimtp {
         };
         let h = concat_time(&h_t, h_f.as_ref())?;
         let h_flat = h.reshape((b, cfg.encoded_len(), n * cfg.dgcn_hidden))?;
-        let (lat_logits, lon_logits) = self.layers.intention.forward(&h_flat)?;
+        let (lat_logits, lon_logits) = layers.intention.forward(&h_flat)?;
         let lat_probs = softmax(&lat_logits, D::Minus1)?;
         let lon_probs = softmax(&lon_logits, D::Minus1)?;
         let m = match mode {
@@ -240,7 +254,7 @@ impl Gimtp {
         } else {
             Tensor::zeros((b, 1, cfg.f_fut, 2), DType::F32, &self.device)?
         };
-        let traj = self.layers.decoder.forward(&h_flat, &m, &cv)?;
+        let traj = layers.decoder.forward(&h_flat, &m, &cv)?;
         Ok(ForwardOutput { lat_logits, lon_logits, lat_probs, lon_probs, traj, future_states })
     }
 
