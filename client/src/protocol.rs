@@ -24,6 +24,12 @@ pub fn listener_name(client_port_id: u128) -> String {
     format!("lc{client_port_id:032x}")
 }
 
+/// Sets iceoryx2's own log level from `IOX2_LOG_LEVEL`, else to errors only (iceoryx2 warns,
+/// for instance, when it runs without a config file). For binaries; a library leaves it alone.
+pub fn quiet_iceoryx2_logs() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}
+
 /// The iceoryx2 service flavour every lanecast port uses (inter-process, ports not `Send`).
 pub type Ipc = ipc::Service;
 

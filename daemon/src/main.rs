@@ -68,7 +68,7 @@ fn main() -> anyhow::Result<()> {
         )
         .with_writer(std::io::stderr)
         .init();
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    lanecast_client::protocol::quiet_iceoryx2_logs();
     let args = Args::parse();
     let config = config_from(&args)?;
     if config.compute_threads > 0 {

@@ -290,6 +290,8 @@ impl Server {
         }
         match self.wake_listener.timed_wait(|_| {}, BLOCK_SLICE) {
             Ok(n) => n > 0,
+            // SIGINT/SIGTERM: the main loop sees the termination request next.
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => false,
             Err(e) => {
                 self.warnings.transport.warn(|| format!("waiting on the wake-up listener failed: {e:?}"));
                 true

@@ -1,0 +1,280 @@
+//! Multi-process tests: a real `lanecastd` child process, real iceoryx2 shared memory.
+//! Every test uses its own service name, so they run in parallel. No test asserts a
+//! wall-clock duration. `LANECAST_SOAK=1` makes the parallel-clients test 10x longer.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::{predict_eventually, sample_group, unique_service, Daemon, Rng};
+use lanecast_client::{read_status, Client, ClientError};
+use lanecast_schema::{Prediction, Status, ValidationError, F_MAX, N_MODES};
+use lanecastd::engine::{fill_prediction, Engine, DEFAULT_SEED};
+
+const TIMEOUT: Duration = Duration::from_secs(10);
+
+fn assert_close(a: f32, b: f32, what: &str) {
+    assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{what}: daemon {a} vs in-process {b}");
+}
+
+fn assert_same_prediction(daemon: &Prediction, local: &Prediction) {
+    assert_eq!(daemon.status(), Some(Status::Ok));
+    assert_eq!(daemon.n_steps, local.n_steps);
+    assert_eq!(daemon.model_version, local.model_version);
+    let n = local.steps();
+    for t in 0..n {
+        for c in 0..3 {
+            assert_close(daemon.lateral[t][c], local.lateral[t][c], "lateral");
+            assert_close(daemon.longitudinal[t][c], local.longitudinal[t][c], "longitudinal");
+        }
+        let (a, b) = (daemon.fused[t], local.fused[t]);
+        for k in 0..2 {
+            assert_close(a.mu[k], b.mu[k], "fused mu");
+            assert_close(a.sigma[k], b.sigma[k], "fused sigma");
+        }
+        assert_close(a.rho, b.rho, "fused rho");
+    }
+    for m in 0..N_MODES {
+        assert_close(daemon.modes[m].probability, local.modes[m].probability, "mode probability");
+        for t in 0..n {
+            for k in 0..2 {
+                assert_close(daemon.modes[m].trajectory[t].mu[k], local.modes[m].trajectory[t].mu[k], "mode mu");
+            }
+        }
+    }
+    for i in 0..9 {
+        assert_close(daemon.interaction_history[i], local.interaction_history[i], "interaction");
+        assert_close(daemon.interaction_future[i], local.interaction_future[i], "interaction future");
+    }
+}
+
+/// Transport and batching change nothing: the daemon's answer equals the in-process forward
+/// pass of the same weights on each group alone.
+#[test]
+fn daemon_prediction_equals_in_process_forward_pass() {
+    let daemon = Daemon::spawn(&unique_service("equal"), &[]);
+    let mut client = daemon.client();
+    let groups: Vec<_> = (0..5).map(|i| sample_group(100 + i, 7, i)).collect();
+    let served = predict_eventually(&mut client, &groups);
+    assert_eq!(served.len(), groups.len());
+
+    let engine = Engine::untrained(DEFAULT_SEED).unwrap();
+    for (group, daemon_pred) in groups.iter().zip(&served) {
+        let p = engine.predict(&[group]).unwrap();
+        let mut local = Prediction::default();
+        fill_prediction(&mut local, group, &p[0], engine.model_version(), engine.config().dt);
+        assert_eq!((daemon_pred.stream_id, daemon_pred.sequence), (group.stream_id, group.sequence));
+        assert!(local.steps() > 0 && local.steps() <= F_MAX);
+        assert_same_prediction(daemon_pred, &local);
+    }
+}
+
+/// 4 clients in parallel, 1000 requests each of 1 to 32 groups: every response belongs to its
+/// request, none lost or crossed.
+///
+/// The check is about routing, so by default only the first group of each request is a full
+/// valid group and the others are cheap to reject (history too short: validated and answered
+/// per group, never computed), which keeps the suite within two minutes on 2 cores while every
+/// group still travels both ways through shared memory. `LANECAST_SOAK=1` makes every group
+/// valid and runs 5x longer.
+#[test]
+fn four_parallel_clients_get_their_own_answers() {
+    let daemon = Daemon::spawn(&unique_service("par"), &["--max-batch", "128", "--max-queue-groups", "512"]);
+    let soak = std::env::var("LANECAST_SOAK").is_ok_and(|v| v == "1");
+    let requests = if soak { 5000 } else { 1000 };
+    let template = sample_group(1, 0, 0);
+    let mut short = template;
+    short.n_steps = 2;
+    let threads: Vec<_> = (0..4u64)
+        .map(|c| {
+            let config = daemon.client_config().max_groups_per_request(32);
+            std::thread::spawn(move || {
+                let mut client = Client::connect(config).unwrap();
+                let mut rng = Rng(0x5eed + c);
+                let mut groups = Vec::with_capacity(32);
+                for r in 0..requests {
+                    let n = 1 + (rng.next_u64() % 32) as usize;
+                    groups.clear();
+                    groups.extend((0..n).map(|i| {
+                        let mut g = if i == 0 || soak { template } else { short };
+                        g.stream_id = c;
+                        g.sequence = (r as u64) << 8 | i as u64;
+                        g
+                    }));
+                    let view = client.predict(&groups, TIMEOUT).unwrap_or_else(|e| panic!("client {c} request {r}: {e}"));
+                    assert_eq!(view.len(), n, "client {c} request {r}: wrong number of predictions");
+                    assert_eq!(view.request_id(), view.header().request_id);
+                    for (i, p) in view.iter().enumerate() {
+                        let want = if i == 0 || soak { Status::Ok } else { Status::Invalid };
+                        assert_eq!(p.status(), Some(want), "client {c} request {r} group {i}");
+                        assert_eq!(p.stream_id, c, "crossed response: client {c} got stream {}", p.stream_id);
+                        assert_eq!(p.sequence, (r as u64) << 8 | i as u64, "client {c} request {r} group {i}");
+                    }
+                }
+            })
+        })
+        .collect();
+    for t in threads {
+        t.join().unwrap();
+    }
+    let status = read_status(&daemon.service, TIMEOUT).unwrap();
+    assert!(status.requests >= 4 * requests as u64);
+}
+
+/// A NaN in one group: that group is invalid with the reason, the others succeed, the next
+/// request works, and the status service counts the reject.
+#[test]
+fn nan_group_is_invalid_and_others_succeed() {
+    let daemon = Daemon::spawn(&unique_service("nan"), &[]);
+    let mut client = daemon.client();
+    let mut groups: Vec<_> = (0..3).map(|i| sample_group(10 + i, 1, i)).collect();
+    groups[1].states[5][0].position[1] = f32::NAN;
+    let served = predict_eventually(&mut client, &groups);
+    assert_eq!(served[0].status(), Some(Status::Ok));
+    assert_eq!(served[1].status(), Some(Status::Invalid));
+    assert_eq!(served[1].error(), Some(ValidationError::NonFinite { step: 5, node: 0 }));
+    assert_eq!(served[1].sequence, 1);
+    assert_eq!(served[2].status(), Some(Status::Ok));
+
+    let next = client.predict(&[sample_group(20, 1, 3)], TIMEOUT).unwrap();
+    assert_eq!(next[0].status(), Some(Status::Ok));
+
+    // A group too short for the model and one with a wrong sample period.
+    let mut short = sample_group(21, 1, 4);
+    short.n_steps = 4;
+    let mut slow = sample_group(22, 1, 5);
+    slow.sample_period_ns = 100_000_000;
+    let served = client.predict(&[short, slow], TIMEOUT).unwrap();
+    assert!(matches!(served[0].error(), Some(ValidationError::HistoryTooShort { have: 4, need: 16 })));
+    assert!(matches!(served[1].error(), Some(ValidationError::SamplePeriodMismatch { .. })));
+
+    // Counters reach the status service within its publishing period.
+    let mut invalid = 0;
+    for _ in 0..50 {
+        let status = read_status(&daemon.service, TIMEOUT).unwrap();
+        invalid = status.groups_by_status[Status::Invalid as usize];
+        if invalid >= 3 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(invalid >= 3, "status counted {invalid} invalid groups");
+}
+
+/// Too many groups for the daemon: the whole request is rejected with a clear error.
+#[test]
+fn too_many_groups_is_rejected_as_a_whole() {
+    let daemon = Daemon::spawn(&unique_service("many"), &["--max-groups-per-request", "4"]);
+    let mut client = Client::connect(daemon.client_config().max_groups_per_request(8)).unwrap();
+    let groups: Vec<_> = (0..6).map(|i| sample_group(i, 0, i)).collect();
+    match client.predict(&groups, TIMEOUT) {
+        Err(ClientError::Rejected { detail, .. }) => assert!(detail.contains("max_groups_per_request")),
+        other => panic!("expected a rejection, got {other:?}"),
+    }
+    assert_eq!(client.predict(&groups[..4], TIMEOUT).unwrap().len(), 4);
+}
+
+/// Child mode of the client-kill test: when `LANECAST_CHILD_SERVICE` is set, this test body
+/// hammers the daemon forever and prints `running` once it has answers; otherwise it does
+/// nothing.
+#[test]
+fn child_client_process() {
+    let Ok(service) = std::env::var("LANECAST_CHILD_SERVICE") else { return };
+    let mut client = Client::connect(lanecast_client::ClientConfig::new().service(&service).max_in_flight(4)).unwrap();
+    let groups: Vec<_> = (0..16).map(|i| sample_group(i, 99, i)).collect();
+    let _ = client.predict(&groups, TIMEOUT).unwrap();
+    println!("running");
+    loop {
+        // Leave requests in flight so the kill lands in the middle of one.
+        let tickets: Vec<_> = (0..3).filter_map(|_| client.submit(&groups).ok()).collect();
+        if let Some(t) = tickets.last() {
+            let _ = client.wait(*t, TIMEOUT);
+        }
+        for t in tickets {
+            client.cancel(t);
+        }
+    }
+}
+
+/// kill -9 of a client process with requests in flight: the daemon keeps serving the others.
+#[test]
+fn killed_client_does_not_disturb_the_others() {
+    let daemon = Daemon::spawn(&unique_service("killc"), &[]);
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "child_client_process", "--nocapture", "--test-threads", "1"])
+        .env("LANECAST_CHILD_SERVICE", &daemon.service)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    assert!(lines.any(|l| l.is_ok_and(|l| l.contains("running"))), "child client never got an answer");
+    let mut client = daemon.client();
+    let _ = predict_eventually(&mut client, &[sample_group(5, 1, 0)]);
+    child.kill().unwrap(); // SIGKILL, in the middle of its requests
+    child.wait().unwrap();
+    for i in 0..200 {
+        let view = client.predict(&[sample_group(i, 1, i)], TIMEOUT).unwrap();
+        assert_eq!(view[0].status(), Some(Status::Ok));
+        assert_eq!(view[0].sequence, i);
+    }
+    // A new client can take the dead one's place.
+    let mut fresh = daemon.client();
+    assert_eq!(fresh.predict(&[sample_group(1, 2, 0)], TIMEOUT).unwrap()[0].status(), Some(Status::Ok));
+}
+
+/// kill -9 of the daemon: the client gets a clear error within its timeout; after a restart
+/// on the same name the same client object predicts again.
+#[test]
+fn killed_daemon_restarts_and_the_same_client_recovers() {
+    let service = unique_service("killd");
+    let mut daemon = Daemon::spawn(&service, &[]);
+    let mut client = daemon.client();
+    let group = sample_group(3, 4, 0);
+    assert_eq!(predict_eventually(&mut client, &[group])[0].status(), Some(Status::Ok));
+
+    daemon.kill9();
+    let err = client.predict(&[group], Duration::from_millis(500)).unwrap_err();
+    assert!(matches!(err, ClientError::NoDaemon { .. } | ClientError::Timeout { .. }), "unexpected error {err:?}");
+    assert!(err.to_string().contains(&service), "error does not name the service: {err}");
+    // No daemon: connecting anew fails with a clear error too.
+    let fresh = Client::connect(daemon.client_config());
+    assert!(matches!(fresh, Err(ClientError::NoDaemon { .. })), "{fresh:?}");
+
+    let _restarted = Daemon::spawn(&service, &[]);
+    let served = predict_eventually(&mut client, &[group]);
+    assert_eq!(served[0].status(), Some(Status::Ok));
+    assert_eq!(served[0].stream_id, 4);
+}
+
+/// SIGTERM stops the daemon cleanly (exit status 0) and frees the name for the next one.
+#[test]
+fn sigterm_shuts_down_cleanly() {
+    let service = unique_service("term");
+    let mut daemon = Daemon::spawn(&service, &[]);
+    let status = daemon.terminate();
+    assert!(status.success(), "lanecastd exited with {status}");
+    assert!(matches!(Client::connect(daemon.client_config()), Err(ClientError::NoDaemon { .. })));
+    let again = Daemon::spawn(&service, &[]);
+    let mut client = again.client();
+    assert_eq!(predict_eventually(&mut client, &[sample_group(1, 0, 0)])[0].status(), Some(Status::Ok));
+}
+
+/// A bad weights file stops start-up with the model crate's message.
+#[test]
+fn bad_weights_file_stops_startup() {
+    let path = std::env::temp_dir().join(format!("lanecast-bad-{}.safetensors", std::process::id()));
+    std::fs::write(&path, b"not a safetensors file").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_lanecastd"))
+        .args(["--service", &unique_service("bad"), "--weights"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("loading the model") && stderr.contains("weights"), "stderr: {stderr}");
+}
