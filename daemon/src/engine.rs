@@ -1,21 +1,13 @@
 //! The model side of the daemon: weights, wire <-> model conversion, the forward pass.
 
 use glam::Vec2;
-use lanecast_model::{config::fnv1a64, GimtpConfig, Gimtp, GroupInput, GroupPrediction, NodeState};
+use lanecast_model::{config::fnv1a64, Gimtp, GimtpConfig, GroupInput, GroupPrediction, NodeState};
 use lanecast_schema::{ModelLimits, Prediction, Status, VehicleGroup, F_MAX, N_LATERAL, N_NODES};
-
-/// Seed of the built-in deterministic initialisation (used when no weights are shipped).
-pub const DEFAULT_SEED: u64 = 0x1a4e_ca57;
-
-/// Weights compiled into the binary. `None` until trained weights are shipped; then this
-/// becomes `Some(include_bytes!("../../weights/default.safetensors"))`.
-pub const EMBEDDED_WEIGHTS: Option<&[u8]> = None;
 
 /// Where the loaded weights came from, for the start-up log and the status record.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum WeightsSource {
-    /// `Gimtp::init_seeded(GimtpConfig::small(), seed)`: untrained, deterministic.
-    Untrained { seed: u64 },
+    /// `lanecast-weights`: the shipped default (weights/MODEL_CARD.md).
     Embedded,
     File(std::path::PathBuf),
 }
@@ -23,10 +15,7 @@ pub enum WeightsSource {
 impl std::fmt::Display for WeightsSource {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Untrained { seed } => {
-                write!(f, "UNTRAINED deterministic initialisation (small preset, seed {seed:#x}); predictions are not meaningful")
-            }
-            Self::Embedded => write!(f, "embedded default weights"),
+            Self::Embedded => write!(f, "embedded default weights (weights/MODEL_CARD.md)"),
             Self::File(p) => write!(f, "weights file {}", p.display()),
         }
     }
@@ -51,10 +40,10 @@ impl std::fmt::Debug for Engine {
 }
 
 impl Engine {
-    /// The model of `--weights PATH`, else the embedded weights, else the untrained default.
+    /// The model of `--weights PATH`, else the shipped default weights.
     pub fn load(weights: Option<&std::path::Path>) -> Result<Self, lanecast_model::ModelError> {
-        match (weights, EMBEDDED_WEIGHTS) {
-            (Some(path), _) => {
+        match weights {
+            Some(path) => {
                 let bytes = std::fs::read(path).map_err(|source| lanecast_model::ModelError::Io {
                     path: path.display().to_string(),
                     source,
@@ -62,20 +51,12 @@ impl Engine {
                 let model = Gimtp::from_safetensors_bytes(&bytes)?;
                 Ok(Self::new(model, WeightsSource::File(path.to_path_buf()), fnv1a64(&bytes)))
             }
-            (None, Some(bytes)) => {
+            None => {
+                let bytes = lanecast_weights::DEFAULT_SAFETENSORS;
                 let model = Gimtp::from_safetensors_bytes(bytes)?;
                 Ok(Self::new(model, WeightsSource::Embedded, fnv1a64(bytes)))
             }
-            (None, None) => Self::untrained(DEFAULT_SEED),
         }
-    }
-
-    /// The deterministic untrained model of `seed` (small preset).
-    pub fn untrained(seed: u64) -> Result<Self, lanecast_model::ModelError> {
-        let cfg = GimtpConfig::small();
-        let model = Gimtp::init_seeded(&cfg, seed)?;
-        let version = fnv1a64(format!("init_seeded:{seed}:{:016x}", cfg.config_hash()).as_bytes());
-        Ok(Self::new(model, WeightsSource::Untrained { seed }, version))
     }
 
     pub fn new(model: Gimtp, source: WeightsSource, model_version: u64) -> Self {
@@ -109,7 +90,10 @@ impl Engine {
     }
 
     /// One forward pass over validated groups.
-    pub fn predict(&self, groups: &[&VehicleGroup]) -> Result<Vec<GroupPrediction>, lanecast_model::ModelError> {
+    pub fn predict(
+        &self,
+        groups: &[&VehicleGroup],
+    ) -> Result<Vec<GroupPrediction>, lanecast_model::ModelError> {
         let t_hist = self.limits.history_steps;
         let inputs: Vec<GroupInput> = groups.iter().map(|g| group_input(g, t_hist)).collect();
         self.model.predict(&inputs)
@@ -145,13 +129,22 @@ pub fn group_input(group: &VehicleGroup, t_hist: usize) -> GroupInput {
     let o = &group.intention_override;
     let intention_override = o.is_set().then(|| {
         let n = (o.n_steps as usize).min(F_MAX);
-        lanecast_model::IntentionOverride { lateral: o.lateral[..n].to_vec(), longitudinal: o.longitudinal[..n].to_vec() }
+        lanecast_model::IntentionOverride {
+            lateral: o.lateral[..n].to_vec(),
+            longitudinal: o.longitudinal[..n].to_vec(),
+        }
     });
     GroupInput { history, intention_override }
 }
 
 /// Writes `p` (the model's answer for `group`) into `out` in place.
-pub fn fill_prediction(out: &mut Prediction, group: &VehicleGroup, p: &GroupPrediction, model_version: u64, dt: f32) {
+pub fn fill_prediction(
+    out: &mut Prediction,
+    group: &VehicleGroup,
+    p: &GroupPrediction,
+    model_version: u64,
+    dt: f32,
+) {
     out.stream_id = group.stream_id;
     out.target_id = group.target_id;
     out.sequence = group.sequence;

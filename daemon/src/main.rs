@@ -9,8 +9,8 @@ use tracing::info;
 
 /// Serves GIMTP trajectory predictions over iceoryx2 shared memory.
 ///
-/// Without --weights the daemon runs the weights embedded in the binary; until trained
-/// weights ship, that is an UNTRAINED deterministic initialisation (predictions not meaningful).
+/// Without --weights the daemon runs the default weights embedded in the binary
+/// (trained on simulated traffic: weights/MODEL_CARD.md).
 #[derive(Debug, Parser)]
 #[command(name = "lanecastd", version)]
 struct Args {
@@ -52,7 +52,16 @@ fn config_from(args: &Args) -> anyhow::Result<DaemonConfig> {
     macro_rules! set {
         ($($field:ident),*) => { $( if let Some(v) = &args.$field { c.$field = v.clone().into(); } )* };
     }
-    set!(service, wait, max_batch, max_clients, max_requests_per_client, max_groups_per_request, max_queue_groups, compute_threads);
+    set!(
+        service,
+        wait,
+        max_batch,
+        max_clients,
+        max_requests_per_client,
+        max_groups_per_request,
+        max_queue_groups,
+        compute_threads
+    );
     if args.weights.is_some() {
         c.weights = args.weights.clone();
     }

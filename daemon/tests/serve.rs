@@ -12,7 +12,7 @@ use std::time::Duration;
 use common::{predict_eventually, sample_group, unique_service, Daemon, Rng};
 use lanecast_client::{read_status, Client, ClientError};
 use lanecast_schema::{Prediction, Status, ValidationError, F_MAX, N_MODES};
-use lanecastd::engine::{fill_prediction, Engine, DEFAULT_SEED};
+use lanecastd::engine::{fill_prediction, Engine};
 
 const TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -41,7 +41,11 @@ fn assert_same_prediction(daemon: &Prediction, local: &Prediction) {
         assert_close(daemon.modes[m].probability, local.modes[m].probability, "mode probability");
         for t in 0..n {
             for k in 0..2 {
-                assert_close(daemon.modes[m].trajectory[t].mu[k], local.modes[m].trajectory[t].mu[k], "mode mu");
+                assert_close(
+                    daemon.modes[m].trajectory[t].mu[k],
+                    local.modes[m].trajectory[t].mu[k],
+                    "mode mu",
+                );
             }
         }
     }
@@ -61,7 +65,7 @@ fn daemon_prediction_equals_in_process_forward_pass() {
     let served = predict_eventually(&mut client, &groups);
     assert_eq!(served.len(), groups.len());
 
-    let engine = Engine::untrained(DEFAULT_SEED).unwrap();
+    let engine = Engine::load(None).unwrap();
     for (group, daemon_pred) in groups.iter().zip(&served) {
         let p = engine.predict(&[group]).unwrap();
         let mut local = Prediction::default();
@@ -104,14 +108,20 @@ fn four_parallel_clients_get_their_own_answers() {
                         g.sequence = (r as u64) << 8 | i as u64;
                         g
                     }));
-                    let view = client.predict(&groups, TIMEOUT).unwrap_or_else(|e| panic!("client {c} request {r}: {e}"));
+                    let view = client
+                        .predict(&groups, TIMEOUT)
+                        .unwrap_or_else(|e| panic!("client {c} request {r}: {e}"));
                     assert_eq!(view.len(), n, "client {c} request {r}: wrong number of predictions");
                     assert_eq!(view.request_id(), view.header().request_id);
                     for (i, p) in view.iter().enumerate() {
                         let want = if i == 0 || soak { Status::Ok } else { Status::Invalid };
                         assert_eq!(p.status(), Some(want), "client {c} request {r} group {i}");
                         assert_eq!(p.stream_id, c, "crossed response: client {c} got stream {}", p.stream_id);
-                        assert_eq!(p.sequence, (r as u64) << 8 | i as u64, "client {c} request {r} group {i}");
+                        assert_eq!(
+                            p.sequence,
+                            (r as u64) << 8 | i as u64,
+                            "client {c} request {r} group {i}"
+                        );
                     }
                 }
             })
@@ -183,7 +193,8 @@ fn too_many_groups_is_rejected_as_a_whole() {
 #[test]
 fn child_client_process() {
     let Ok(service) = std::env::var("LANECAST_CHILD_SERVICE") else { return };
-    let mut client = Client::connect(lanecast_client::ClientConfig::new().service(&service).max_in_flight(4)).unwrap();
+    let mut client =
+        Client::connect(lanecast_client::ClientConfig::new().service(&service).max_in_flight(4)).unwrap();
     let groups: Vec<_> = (0..16).map(|i| sample_group(i, 99, i)).collect();
     let _ = client.predict(&groups, TIMEOUT).unwrap();
     println!("running");
@@ -238,7 +249,10 @@ fn killed_daemon_restarts_and_the_same_client_recovers() {
 
     daemon.kill9();
     let err = client.predict(&[group], Duration::from_millis(500)).unwrap_err();
-    assert!(matches!(err, ClientError::NoDaemon { .. } | ClientError::Timeout { .. }), "unexpected error {err:?}");
+    assert!(
+        matches!(err, ClientError::NoDaemon { .. } | ClientError::Timeout { .. }),
+        "unexpected error {err:?}"
+    );
     assert!(err.to_string().contains(&service), "error does not name the service: {err}");
     // No daemon: connecting anew fails with a clear error too.
     let fresh = Client::connect(daemon.client_config());
