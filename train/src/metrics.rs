@@ -17,6 +17,7 @@ pub struct Evaluator {
     lat_correct: u64,
     lon_correct: u64,
     lat_keep: u64,
+    lon_constant: u64,
     steps: u64,
 }
 
@@ -39,6 +40,8 @@ pub struct EvalReport {
     pub longitudinal_accuracy: f64,
     /// Lateral accuracy of always predicting keep-lane (the majority class).
     pub lateral_keep_baseline: f64,
+    /// Longitudinal accuracy of always predicting constant speed (the majority class).
+    pub longitudinal_constant_baseline: f64,
 }
 
 impl Evaluator {
@@ -53,6 +56,7 @@ impl Evaluator {
             lat_correct: 0,
             lon_correct: 0,
             lat_keep: 0,
+            lon_constant: 0,
             steps: 0,
         }
     }
@@ -72,6 +76,7 @@ impl Evaluator {
             self.lat_correct += (argmax(&pred.lateral[k]) == truth.lateral[k] as usize) as u64;
             self.lon_correct += (argmax(&pred.longitudinal[k]) == truth.longitudinal[k] as usize) as u64;
             self.lat_keep += (truth.lateral[k] == 0) as u64;
+            self.lon_constant += (truth.longitudinal[k] == 0) as u64;
             self.steps += 1;
         }
         self.samples += 1;
@@ -94,6 +99,7 @@ impl Evaluator {
             lateral_accuracy: frac(self.lat_correct),
             longitudinal_accuracy: frac(self.lon_correct),
             lateral_keep_baseline: frac(self.lat_keep),
+            longitudinal_constant_baseline: frac(self.lon_constant),
         }
     }
 }
@@ -120,7 +126,7 @@ pub fn bivariate_nll(g: &Gaussian2, y: [f32; 2]) -> f64 {
 impl EvalReport {
     /// The table `lanecast eval` prints.
     pub fn table(&self) -> String {
-        let mut out = format!("{} test samples\n{:<24}", self.samples, "RMSE (m) at");
+        let mut out = format!("{} samples\n{:<24}", self.samples, "RMSE (m) at");
         for h in &self.horizon_s {
             out += &format!("{:>8}", format!("{h:.0} s"));
         }
@@ -135,8 +141,12 @@ impl EvalReport {
             }
         }
         out += &format!(
-            "\nNLL (fused, nats/step) {:.3}\nlateral intention accuracy {:.3} (always keep-lane: {:.3})\nlongitudinal intention accuracy {:.3}\n",
-            self.nll, self.lateral_accuracy, self.lateral_keep_baseline, self.longitudinal_accuracy
+            "\nNLL (fused, nats/step) {:.3}\nlateral intention accuracy {:.3} (always keep-lane: {:.3})\nlongitudinal intention accuracy {:.3} (always constant: {:.3})\n",
+            self.nll,
+            self.lateral_accuracy,
+            self.lateral_keep_baseline,
+            self.longitudinal_accuracy,
+            self.longitudinal_constant_baseline
         );
         out
     }
