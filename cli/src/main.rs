@@ -1,7 +1,11 @@
 //! `lanecast`: the command-line tool. One module per subcommand.
 
+mod eval;
+mod predict;
 mod preprocess;
 mod simulate;
+mod stats;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -18,11 +22,23 @@ enum Command {
     Simulate(simulate::Args),
     /// Turn highD or NGSIM recordings into a vehicle-group sample cache.
     Preprocess(preprocess::Args),
+    /// Ask a running lanecastd for the prediction of one vehicle group given as JSON.
+    Predict(predict::Args),
+    /// Print a running lanecastd's status: model, counters, latency percentiles.
+    Stats(stats::Args),
+    /// Train GIMTP on a sample cache (two-stage loss of eq. 36).
+    Train(train::Args),
+    /// RMSE, NLL and intention accuracy of weights on recordings or a cache, beside constant velocity.
+    Eval(eval::Args),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Preprocess(args) => preprocess::run(&args),
+        Command::Predict(args) => predict::run(&args),
+        Command::Stats(args) => stats::run(&args),
+        Command::Train(args) => train::run(&args),
+        Command::Eval(args) => eval::run(&args),
     }
 }

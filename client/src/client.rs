@@ -7,16 +7,24 @@ use iceoryx2::node::NodeBuilder;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
-use lanecast_schema::{Prediction, RequestHeader, ResponseHeader, ResponseStatus, VehicleGroup, PROTOCOL_VERSION};
+use lanecast_schema::{
+    Prediction, RequestHeader, ResponseHeader, ResponseStatus, VehicleGroup, PROTOCOL_VERSION,
+};
 
 use crate::protocol::{
-    listener_name, ready_service_name, request_service_name, wake_service_name, Ipc, IoxResponse,
+    listener_name, ready_service_name, request_service_name, wake_service_name, IoxResponse, Ipc,
     RequestResponseFactory, WaitStrategy, DEFAULT_SERVICE,
 };
 
-type IoxClient = iceoryx2::port::client::Client<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
-type Pending =
-    iceoryx2::pending_response::PendingResponse<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
+type IoxClient =
+    iceoryx2::port::client::Client<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
+type Pending = iceoryx2::pending_response::PendingResponse<
+    Ipc,
+    [VehicleGroup],
+    RequestHeader,
+    [Prediction],
+    ResponseHeader,
+>;
 
 /// How often a blocked wait wakes up to look after the connection.
 const BLOCK_SLICE: Duration = Duration::from_millis(50);
@@ -121,7 +129,9 @@ impl std::fmt::Display for ClientError {
             }
             Self::BadRequest(m) => write!(f, "bad request: {m}"),
             Self::Limit(m) => write!(f, "limit reached: {m}"),
-            Self::Rejected { status, detail } => write!(f, "request rejected by lanecastd (status {status}): {detail}"),
+            Self::Rejected { status, detail } => {
+                write!(f, "request rejected by lanecastd (status {status}): {detail}")
+            }
             Self::UnknownTicket(t) => write!(f, "no request in flight with ticket {t}"),
             Self::Transport(m) => write!(f, "iceoryx2 transport error: {m}"),
         }
@@ -215,7 +225,9 @@ impl Connection {
             .map_err(|e| transport("creating the iceoryx2 node", e))?;
         // Dead peers (a daemon killed with -9) would otherwise look alive until someone cleans up.
         let _ = node.try_cleanup_dead_nodes();
-        let name = |s: String| ServiceName::new(&s).map_err(|e| ClientError::BadRequest(format!("service name '{s}': {e:?}")));
+        let name = |s: String| {
+            ServiceName::new(&s).map_err(|e| ClientError::BadRequest(format!("service name '{s}': {e:?}")))
+        };
         let service = node
             .service_builder(&name(request_service_name(base))?)
             .request_response::<[VehicleGroup], [Prediction]>()
@@ -252,12 +264,21 @@ impl Connection {
             .event()
             .open()
             .map_err(|e| no_daemon(format!("opening the response event service failed ({e:?})")))?;
-        let port_name = PortName::new(&listener_name(client.id().value()))
-            .map_err(|e| transport("listener name", e))?;
+        let port_name =
+            PortName::new(&listener_name(client.id().value())).map_err(|e| transport("listener name", e))?;
         let listener = ready.listener_builder().name(&port_name).create().map_err(|e| {
             ClientError::Limit(format!("creating a listener failed ({e:?}): raise the daemon's max_clients"))
         })?;
-        Ok(Self { in_flight: VecDeque::new(), client, waker, listener, service, _wake: wake, _ready: ready, node })
+        Ok(Self {
+            in_flight: VecDeque::new(),
+            client,
+            waker,
+            listener,
+            service,
+            _wake: wake,
+            _ready: ready,
+            node,
+        })
     }
 
     /// After a timeout: is a daemon still there?
@@ -295,7 +316,11 @@ impl Client {
     ///
     /// The groups are written straight into the loaned shared-memory request and the
     /// predictions are read in place from the returned view.
-    pub fn predict(&mut self, groups: &[VehicleGroup], timeout: Duration) -> Result<ResponseView, ClientError> {
+    pub fn predict(
+        &mut self,
+        groups: &[VehicleGroup],
+        timeout: Duration,
+    ) -> Result<ResponseView, ClientError> {
         let ticket = self.submit(groups)?;
         self.wait(ticket, timeout)
     }
@@ -341,7 +366,9 @@ impl Client {
         let result = (|| {
             let request = conn.client.loan_slice_uninit(n_groups).map_err(|e| match e {
                 iceoryx2::port::LoanError::ExceedsMaxLoans | iceoryx2::port::LoanError::OutOfMemory => {
-                    ClientError::Limit(format!("loaning a request failed ({e:?}): too many requests in flight"))
+                    ClientError::Limit(format!(
+                        "loaning a request failed ({e:?}): too many requests in flight"
+                    ))
                 }
                 e => transport("loaning a request", e),
             })?;
@@ -349,8 +376,12 @@ impl Client {
             for (i, slot) in request.payload_mut().iter_mut().enumerate() {
                 fill(i, slot);
             }
-            *request.user_header_mut() =
-                RequestHeader { protocol_version: PROTOCOL_VERSION, reserved: 0, request_id: ticket, budget_ns };
+            *request.user_header_mut() = RequestHeader {
+                protocol_version: PROTOCOL_VERSION,
+                reserved: 0,
+                request_id: ticket,
+                budget_ns,
+            };
             let pending = request.send().map_err(|e| match e {
                 iceoryx2::port::client::RequestSendError::ExceedsMaxActiveRequests => ClientError::Limit(
                     "the daemon's max_requests_per_client is reached: poll responses first".into(),
@@ -387,7 +418,11 @@ impl Client {
     /// Non-blocking: the response of `ticket` if it has arrived.
     pub fn poll(&mut self, ticket: Ticket) -> Result<Option<ResponseView>, ClientError> {
         let conn = self.conn.as_mut().ok_or(ClientError::UnknownTicket(ticket.0))?;
-        let idx = conn.in_flight.iter().position(|f| f.ticket == ticket.0).ok_or(ClientError::UnknownTicket(ticket.0))?;
+        let idx = conn
+            .in_flight
+            .iter()
+            .position(|f| f.ticket == ticket.0)
+            .ok_or(ClientError::UnknownTicket(ticket.0))?;
         let received = conn.in_flight[idx].pending.receive();
         match received {
             Ok(Some(response)) => {
@@ -427,7 +462,9 @@ impl Client {
                 std::thread::yield_now();
             } else {
                 let slice = (timeout - elapsed).min(BLOCK_SLICE);
-                conn.listener.timed_wait(|_| {}, slice).map_err(|e| transport("waiting for a response", e))?;
+                conn.listener
+                    .timed_wait(|_| {}, slice)
+                    .map_err(|e| transport("waiting for a response", e))?;
             }
         }
     }
@@ -440,7 +477,10 @@ impl Client {
             ClientError::Timeout { service, timeout }
         } else {
             self.conn = None;
-            ClientError::NoDaemon { service, detail: format!("no answer within {timeout:?}; the daemon is gone") }
+            ClientError::NoDaemon {
+                service,
+                detail: format!("no answer within {timeout:?}; the daemon is gone"),
+            }
         }
     }
 
@@ -462,7 +502,10 @@ fn check_response(response: IoxResponse, ticket: u64, n_groups: usize) -> Result
     if header.status != ResponseStatus::Ok as u32 {
         let detail = match header.status {
             s if s == ResponseStatus::ProtocolMismatch as u32 => {
-                format!("protocol version mismatch: client {PROTOCOL_VERSION}, daemon {}", header.protocol_version)
+                format!(
+                    "protocol version mismatch: client {PROTOCOL_VERSION}, daemon {}",
+                    header.protocol_version
+                )
             }
             s if s == ResponseStatus::TooManyGroups as u32 => {
                 format!("{n_groups} groups exceed the daemon's max_groups_per_request")

@@ -141,7 +141,9 @@ pub extern "C" fn lanecast_sizeof_prediction() -> usize {
 mod tests {
     use std::mem::{offset_of, size_of};
 
-    use lanecast_schema::{Gaussian2, IntentionOverride, ModeTrajectory, Prediction, VehicleGroup, VehicleState};
+    use lanecast_schema::{
+        Gaussian2, IntentionOverride, ModeTrajectory, Prediction, VehicleGroup, VehicleState,
+    };
 
     /// The numbers pinned by `_Static_assert`s in `include/lanecast.h`.
     #[test]

@@ -118,7 +118,8 @@ impl FrameBuilder {
                     continue;
                 }
                 if let Some(o) = tick.objects.iter().find(|o| o.id == id) {
-                    group.states[step][node] = VehicleState::new(o.position, o.velocity, o.length, o.width, o.class);
+                    group.states[step][node] =
+                        VehicleState::new(o.position, o.velocity, o.length, o.width, o.class);
                 }
             }
         }
@@ -193,16 +194,16 @@ mod tests {
         let t = car(1, 100.0, 1);
         let objects = [
             t,
-            car(2, 130.0, 1), // preceding (nearest ahead in own lane)
-            car(3, 160.0, 1), // farther ahead: not chosen
-            car(4, 80.0, 1),  // following
-            car(5, 101.0, 0), // left, overlapping
-            car(6, 120.0, 0), // left-preceding
-            car(7, 70.0, 0),  // left-following
-            car(8, 98.0, 2),  // right, overlapping
-            car(9, 115.0, 2), // right-preceding
-            car(10, 60.0, 2), // right-following
-            car(11, 50.0, 2), // farther behind: not chosen
+            car(2, 130.0, 1),  // preceding (nearest ahead in own lane)
+            car(3, 160.0, 1),  // farther ahead: not chosen
+            car(4, 80.0, 1),   // following
+            car(5, 101.0, 0),  // left, overlapping
+            car(6, 120.0, 0),  // left-preceding
+            car(7, 70.0, 0),   // left-following
+            car(8, 98.0, 2),   // right, overlapping
+            car(9, 115.0, 2),  // right-preceding
+            car(10, 60.0, 2),  // right-following
+            car(11, 50.0, 2),  // farther behind: not chosen
             car(12, 100.0, 3), // two lanes away: ignored
         ];
         let ids = assign_slots(&t, &objects, 150.0);

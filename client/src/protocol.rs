@@ -102,7 +102,8 @@ impl std::str::FromStr for WaitStrategy {
 }
 
 /// Indices of [`DaemonStatus::rejects`]: the per-group [`lanecast_schema::Status`] values.
-pub const REJECT_REASONS: [&str; 6] = ["ok", "invalid", "deadline_exceeded", "overloaded", "model_not_ready", "internal"];
+pub const REJECT_REASONS: [&str; 6] =
+    ["ok", "invalid", "deadline_exceeded", "overloaded", "model_not_ready", "internal"];
 
 /// The daemon's status record, published on [`status_service_name`] at least once a second.
 #[repr(C)]

@@ -3,6 +3,7 @@
 //!
 //! `cargo bench -p lanecastd --bench latency`. Environment:
 //! - `LANECAST_BENCH_N` round trips per row (default 10000),
+//! - `LANECAST_BENCH_N_BATCHED` round trips per row above batch 1 (default: `LANECAST_BENCH_N`),
 //! - `LANECAST_BENCH_STRATEGIES` comma list (default `spin,block,hybrid:50`),
 //! - `LANECAST_BENCH_BATCHES` comma list (default `1,32`).
 //!
@@ -37,7 +38,8 @@ fn group(seed: u64) -> VehicleGroup {
         let vx = 27.0 + slot as f32 * 0.5 + (seed % 7) as f32 * 0.1;
         for step in 0..16 {
             let t = step as f32 * 0.2;
-            g.states[step][slot] = VehicleState::new([100.0 + dx + vx * t, y], [vx, 0.0], 4.6, 1.8, VehicleClass::Car);
+            g.states[step][slot] =
+                VehicleState::new([100.0 + dx + vx * t, y], [vx, 0.0], 4.6, 1.8, VehicleClass::Car);
         }
     }
     for step in 0..16 {
@@ -78,7 +80,9 @@ fn spawn_daemon(service: &str, wait: &str) -> Child {
 fn connect(service: &str, wait: WaitStrategy) -> Client {
     let start = Instant::now();
     loop {
-        match Client::connect(ClientConfig::new().service(service).wait_strategy(wait).max_groups_per_request(32)) {
+        match Client::connect(
+            ClientConfig::new().service(service).wait_strategy(wait).max_groups_per_request(32),
+        ) {
             Ok(c) => return c,
             Err(e) if start.elapsed() > Duration::from_secs(60) => panic!("daemon never came up: {e}"),
             Err(_) => std::thread::sleep(Duration::from_millis(50)),
@@ -138,9 +142,11 @@ fn raw_server(service: &str, wait: WaitStrategy) {
         }
         while let Some(active) = server.receive().unwrap() {
             let n = active.payload().len();
+            let request_id = active.user_header().request_id;
             let origin = listener_name(active.origin().value());
             let response = active.loan_slice_uninit(n).unwrap();
-            let response = response.write_from_fn(|_| Prediction::default());
+            let mut response = response.write_from_fn(|_| Prediction::default());
+            response.user_header_mut().request_id = request_id;
             response.send().unwrap();
             notifier.for_each_listener(|m, d| {
                 if d.listener_name.as_str() == origin {
@@ -164,12 +170,14 @@ fn main() {
         raw_server(service, wait.parse().unwrap());
         return;
     }
-    let n: usize = std::env::var("LANECAST_BENCH_N").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
+    let n1: usize = std::env::var("LANECAST_BENCH_N").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
+    let n32: usize =
+        std::env::var("LANECAST_BENCH_N_BATCHED").ok().and_then(|v| v.parse().ok()).unwrap_or(n1);
     let strategies = env_list("LANECAST_BENCH_STRATEGIES", "spin,block,hybrid:50");
     let batches: Vec<usize> =
         env_list("LANECAST_BENCH_BATCHES", "1,32").iter().map(|b| b.parse().unwrap()).collect();
     let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
-    println!("lanecast latency benchmark: {n} round trips per row, {cpus} CPUs, times in microseconds");
+    println!("lanecast latency benchmark: {n1} round trips per row at batch 1, {n32} above, {cpus} CPUs, times in microseconds");
     println!("| path                   | wait       | batch |      n |       p50 |       p99 |     p99.9 |       max |");
     println!("|------------------------|------------|-------|--------|-----------|-----------|-----------|-----------|");
     let mut ratios = Vec::new();
@@ -188,8 +196,9 @@ fn main() {
             .unwrap();
         let mut raw_client = connect(&raw_service, wait);
         for &batch in &batches {
+            let n = if batch == 1 { n1 } else { n32 };
             let groups: Vec<VehicleGroup> = (0..batch as u64).map(group).collect();
-            for _ in 0..200 {
+            for _ in 0..n.min(200) {
                 client.predict(&groups, TIMEOUT).unwrap();
                 raw_client.predict(&groups, TIMEOUT).unwrap();
             }

@@ -88,7 +88,8 @@ mod tests {
 
     #[test]
     fn toml_subset_and_defaults() {
-        let c: DaemonConfig = toml::from_str("service = \"x\"\nwait = \"block\"\nmax_batch = 8\n").expect("parses");
+        let c: DaemonConfig =
+            toml::from_str("service = \"x\"\nwait = \"block\"\nmax_batch = 8\n").expect("parses");
         assert_eq!(c.service, "x");
         assert_eq!(c.max_batch, 8);
         assert_eq!(c.max_clients, DaemonConfig::default().max_clients);

@@ -11,7 +11,9 @@ use iceoryx2::port::notifier::{ListenerKey, Notifier};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use iceoryx2_bb_posix::signal::SignalHandler;
-use lanecast_client::protocol::{listener_name, ready_service_name, DaemonStatus, Ipc, RequestResponseFactory};
+use lanecast_client::protocol::{
+    listener_name, ready_service_name, DaemonStatus, Ipc, RequestResponseFactory,
+};
 use lanecast_client::WaitStrategy;
 use lanecast_model::GroupPrediction;
 use lanecast_schema::{
@@ -24,8 +26,10 @@ use crate::config::DaemonConfig;
 use crate::engine::{fill_prediction, Engine};
 use crate::stats::Stats;
 
-type IoxServer = iceoryx2::port::server::Server<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
-type Active = iceoryx2::active_request::ActiveRequest<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
+type IoxServer =
+    iceoryx2::port::server::Server<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
+type Active =
+    iceoryx2::active_request::ActiveRequest<Ipc, [VehicleGroup], RequestHeader, [Prediction], ResponseHeader>;
 
 /// Longest a blocked wait sleeps before housekeeping (status, dead-node cleanup, signals).
 const BLOCK_SLICE: Duration = Duration::from_millis(100);
@@ -42,7 +46,10 @@ enum Outcome {
     Pending,
     Rejected(Status),
     Invalid(ValidationError),
-    Done { prediction: Box<GroupPrediction>, timing: Timing },
+    Done {
+        prediction: Box<GroupPrediction>,
+        timing: Timing,
+    },
 }
 
 /// One received request with its private copy.
@@ -131,7 +138,11 @@ impl Server {
             .map_err(iox("creating the iceoryx2 node"))?;
         let cleaned = node.try_cleanup_dead_nodes();
         if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
-            info!(cleanups = cleaned.cleanups, failed = cleaned.failed_cleanups, "cleaned up dead iceoryx2 nodes");
+            info!(
+                cleanups = cleaned.cleanups,
+                failed = cleaned.failed_cleanups,
+                "cleaned up dead iceoryx2 nodes"
+            );
         }
         let base = &config.service;
         let name = |s: String| ServiceName::new(&s).map_err(|e| anyhow::anyhow!("service name '{s}': {e:?}"));
@@ -332,13 +343,17 @@ impl Server {
     fn admit(&mut self, active: Active, queued_groups: &mut usize) -> Job {
         let received = Instant::now();
         let header = *active.user_header();
-        let mut job = Job { active, received, header, groups: Vec::new(), outcomes: Vec::new(), reject: None };
+        let mut job =
+            Job { active, received, header, groups: Vec::new(), outcomes: Vec::new(), reject: None };
         self.stats.status.requests += 1;
         if header.protocol_version != PROTOCOL_VERSION {
             job.reject = Some(ResponseStatus::ProtocolMismatch);
             self.stats.status.requests_rejected[1] += 1;
             self.warnings.rejected.warn(|| {
-                format!("request with protocol {} rejected (daemon speaks {PROTOCOL_VERSION})", header.protocol_version)
+                format!(
+                    "request with protocol {} rejected (daemon speaks {PROTOCOL_VERSION})",
+                    header.protocol_version
+                )
             });
             return job;
         }
@@ -348,7 +363,9 @@ impl Server {
             job.reject = Some(ResponseStatus::TooManyGroups);
             self.stats.status.requests_rejected[2] += 1;
             let max = self.config.max_groups_per_request;
-            self.warnings.rejected.warn(|| format!("request with {n} groups rejected (max_groups_per_request {max})"));
+            self.warnings
+                .rejected
+                .warn(|| format!("request with {n} groups rejected (max_groups_per_request {max})"));
             return job;
         }
         job.groups = job.active.payload().to_vec();
@@ -369,7 +386,9 @@ impl Server {
             .collect();
         if overloaded {
             let max = self.config.max_queue_groups;
-            self.warnings.rejected.warn(|| format!("overloaded: more than {max} groups waiting (max_queue_groups)"));
+            self.warnings
+                .rejected
+                .warn(|| format!("overloaded: more than {max} groups waiting (max_queue_groups)"));
         }
         job
     }
@@ -381,7 +400,11 @@ impl Server {
             .iter()
             .enumerate()
             .flat_map(|(j, job)| {
-                job.outcomes.iter().enumerate().filter(|(_, o)| matches!(o, Outcome::Pending)).map(move |(g, _)| (j, g))
+                job.outcomes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| matches!(o, Outcome::Pending))
+                    .map(move |(g, _)| (j, g))
             })
             .collect();
         for chunk in order.chunks(self.config.max_batch) {
@@ -443,7 +466,8 @@ impl Server {
         let model_version = self.stats.status.model_version;
         let dt = self.engine.as_ref().map_or(0.0, |e| e.config().dt);
         let sent = (|| -> Result<(), String> {
-            let response = job.active.loan_slice_uninit(n).map_err(|e| format!("loaning a response: {e:?}"))?;
+            let response =
+                job.active.loan_slice_uninit(n).map_err(|e| format!("loaning a response: {e:?}"))?;
             let mut response = response.write_from_fn(|_| Prediction::default());
             *response.user_header_mut() = ResponseHeader {
                 protocol_version: PROTOCOL_VERSION,
@@ -451,7 +475,9 @@ impl Server {
                 request_id: job.header.request_id,
                 model_version,
             };
-            for ((out, group), outcome) in response.payload_mut().iter_mut().zip(&job.groups).zip(&job.outcomes) {
+            for ((out, group), outcome) in
+                response.payload_mut().iter_mut().zip(&job.groups).zip(&job.outcomes)
+            {
                 out.stream_id = group.stream_id;
                 out.target_id = group.target_id;
                 out.sequence = group.sequence;
@@ -480,9 +506,13 @@ impl Server {
                 *c += 1;
             }
         }
-        if let Some(first) = job.outcomes.iter().find_map(|o| if let Outcome::Invalid(e) = o { Some(*e) } else { None }) {
+        if let Some(first) =
+            job.outcomes.iter().find_map(|o| if let Outcome::Invalid(e) = o { Some(*e) } else { None })
+        {
             let count = job.outcomes.iter().filter(|o| matches!(o, Outcome::Invalid(_))).count();
-            self.warnings.invalid.warn(|| format!("{count} invalid group(s) in request {}: {first}", job.header.request_id));
+            self.warnings
+                .invalid
+                .warn(|| format!("{count} invalid group(s) in request {}: {first}", job.header.request_id));
         }
         match sent {
             Ok(()) => {
@@ -492,7 +522,9 @@ impl Server {
             }
             Err(e) => {
                 self.stats.status.responses_lost += 1;
-                self.warnings.transport.warn(|| format!("response to request {} lost: {e}", job.header.request_id));
+                self.warnings
+                    .transport
+                    .warn(|| format!("response to request {} lost: {e}", job.header.request_id));
             }
         }
         drop(job.active);
@@ -524,7 +556,10 @@ impl Server {
                 }
                 self.listener_keys.insert(origin, key);
             }
-            None => self.warnings.transport.warn(|| format!("no listener for client {origin:032x}: response not signalled")),
+            None => self
+                .warnings
+                .transport
+                .warn(|| format!("no listener for client {origin:032x}: response not signalled")),
         }
     }
 
