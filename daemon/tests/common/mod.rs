@@ -142,13 +142,13 @@ pub fn sample_group(seed: u64, stream_id: u64, sequence: u64) -> VehicleGroup {
     ];
     let x0 = rng.range(0.0, 500.0);
     for (slot, lane, dx) in slots {
-        if slot != 0 && rng.next_u64() % 4 == 0 {
+        if slot != 0 && rng.next_u64().is_multiple_of(4) {
             continue; // empty slot
         }
         let vx = rng.range(22.0, 34.0);
         let vy = if slot == 0 { rng.range(-0.5, 0.5) } else { 0.0 };
         let start = [x0 + dx + rng.range(-3.0, 3.0), 3.5 * lane + rng.range(-0.3, 0.3)];
-        let class = if rng.next_u64() % 5 == 0 { VehicleClass::Truck } else { VehicleClass::Car };
+        let class = if rng.next_u64().is_multiple_of(5) { VehicleClass::Truck } else { VehicleClass::Car };
         let (len, wid) = if class == VehicleClass::Truck { (12.0, 2.5) } else { (4.6, 1.8) };
         g.node_ids[slot] = 1 + slot as u64;
         for step in 0..16 {
