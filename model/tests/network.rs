@@ -3,7 +3,7 @@
 mod common;
 
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use common::{scenes, TestResult};
+use common::{scenes, tiny, TestResult};
 use lanecast_model::loss::{loss_for_epoch, loss_parts};
 use lanecast_model::{
     force_single_thread, FeatureStats, ForwardMode, Gimtp, GimtpConfig, IntentionOverride, ModelError,
@@ -70,17 +70,7 @@ fn outputs_are_valid_distributions() -> TestResult {
 #[test]
 fn ablations_build_and_predict() -> TestResult {
     force_single_thread();
-    let base = GimtpConfig {
-        dgcn_hidden: 16,
-        mlp_v: 16,
-        mlp_o: 16,
-        lat_mlp: 16,
-        lon_mlp: 16,
-        gru_hidden: 16,
-        mlp_d1: 16,
-        mlp_d2: 16,
-        ..GimtpConfig::small()
-    };
+    let base = tiny();
     for cfg in [
         GimtpConfig { plain_gcn: true, ..base.clone() },
         GimtpConfig { no_future_encoder: true, ..base.clone() },

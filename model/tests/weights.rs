@@ -4,24 +4,10 @@ mod common;
 
 use std::collections::{BTreeMap, HashMap};
 
-use common::{scenes, TestResult};
-use lanecast_model::{force_single_thread, FeatureStats, Gimtp, GimtpConfig, ModelError};
+use common::{scenes, tiny, TestResult};
+use lanecast_model::{force_single_thread, FeatureStats, Gimtp, ModelError};
 use safetensors::tensor::TensorView;
 use safetensors::SafeTensors;
-
-fn tiny() -> GimtpConfig {
-    GimtpConfig {
-        dgcn_hidden: 16,
-        mlp_v: 16,
-        mlp_o: 16,
-        lat_mlp: 16,
-        lon_mlp: 16,
-        gru_hidden: 16,
-        mlp_d1: 16,
-        mlp_d2: 16,
-        ..GimtpConfig::small()
-    }
-}
 
 fn bits(model: &Gimtp) -> Result<Vec<u32>, Box<dyn std::error::Error>> {
     let mut out = Vec::new();

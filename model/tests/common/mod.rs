@@ -6,6 +6,22 @@ use lanecast_model::{GimtpConfig, GroupInput, GroupTruth, NodeState};
 
 pub type TestResult = Result<(), Box<dyn std::error::Error>>;
 
+/// A 16-wide network: every path of the small preset, a fraction of the cost.
+#[allow(dead_code)]
+pub fn tiny() -> GimtpConfig {
+    GimtpConfig {
+        dgcn_hidden: 16,
+        mlp_v: 16,
+        mlp_o: 16,
+        lat_mlp: 16,
+        lon_mlp: 16,
+        gru_hidden: 16,
+        mlp_d1: 16,
+        mlp_d2: 16,
+        ..GimtpConfig::small()
+    }
+}
+
 /// Slots used by the synthetic scenes: (slot, lateral offset m, longitudinal offset m, speed delta).
 const NEIGHBOURS: [(usize, f32, f32, f32); 5] = [
     (2, 0.0, 25.0, -3.0),
