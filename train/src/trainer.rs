@@ -223,14 +223,17 @@ fn run_epoch(
 }
 
 /// Scales all gradients by `max_norm / norm` when their global L2 norm exceeds `max_norm`.
-fn clip_gradients(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Result<f64, TrainError> {
-    let mut total = 0.0f64;
-    for var in vars {
-        if let Some(g) = grads.get(var.as_tensor()) {
-            total += f64::from(g.sqr()?.sum_all()?.to_scalar::<f32>()?);
-        }
+/// The squared norms are summed as tensors so the step reads back one scalar, not one per variable.
+fn clip_gradients(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Result<(), TrainError> {
+    let squares = vars
+        .iter()
+        .filter_map(|v| grads.get(v.as_tensor()))
+        .map(|g| g.sqr()?.sum_all())
+        .collect::<Result<Vec<_>, _>>()?;
+    if squares.is_empty() {
+        return Ok(());
     }
-    let norm = total.sqrt();
+    let norm = f64::from(candle_core::Tensor::stack(&squares, 0)?.sum_all()?.to_scalar::<f32>()?).sqrt();
     if norm > max_norm {
         let scale = max_norm / norm;
         for var in vars {
@@ -239,7 +242,7 @@ fn clip_gradients(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Result<
             }
         }
     }
-    Ok(norm)
+    Ok(())
 }
 
 fn provenance(opts: &TrainOptions, epoch: usize) -> BTreeMap<String, String> {
