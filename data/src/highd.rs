@@ -125,6 +125,17 @@ pub struct RecordingMeta {
     pub lower_markings: Vec<f32>,
 }
 
+/// The lane markings of carriageway `road` (1 upper, 2 lower: `Track::road`) as lateral
+/// positions in its road frame: the reader maps image y to `y` on the upper and to `-y` on the
+/// lower carriageway, so the markings map the same way. Empty for an unknown road.
+pub fn lane_markings(meta: &RecordingMeta, road: u8) -> Vec<f32> {
+    match road {
+        1 => meta.upper_markings.clone(),
+        2 => meta.lower_markings.iter().map(|m| -m).collect(),
+        _ => Vec::new(),
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct VehicleMeta {
     length: f32,
@@ -244,4 +255,27 @@ fn read_tracks_meta(path: &Path) -> Result<BTreeMap<u32, VehicleMeta>, DataError
         out.insert(csv.parse_int(cols[0], "id")? as u32, meta);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lane_markings_follow_the_reader_frame() {
+        let meta = RecordingMeta {
+            id: 1,
+            frame_rate: 25.0,
+            upper_markings: vec![8.5, 12.3, 16.0],
+            lower_markings: vec![21.0, 24.8, 28.6],
+        };
+        assert_eq!(lane_markings(&meta, 1), vec![8.5, 12.3, 16.0]);
+        assert_eq!(lane_markings(&meta, 2), vec![-21.0, -24.8, -28.6]);
+        assert!(lane_markings(&meta, 3).is_empty());
+        // A lower-carriageway vehicle whose centre is at image y = 23 is between the first two
+        // markings in the road frame too (the reader sets y = -yc).
+        let y = -23.0;
+        let m = lane_markings(&meta, 2);
+        assert!(m[1] < y && y < m[0]);
+    }
 }
