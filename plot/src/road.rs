@@ -140,10 +140,15 @@ fn current_positions<DB: DrawingBackend>(
         let Some(p) = points.iter().rev().find(|p| usable(p[0]) && usable(p[1])) else { continue };
         let colour = if node == 0 { TARGET } else { NEIGHBOUR };
         let label = NODE_LABELS.get(node).map_or_else(|| node.to_string(), |s| (*s).to_string());
+        let style = text(16, HPos::Center, VPos::Bottom);
+        let (w, h) = chart.plotting_area().estimate_text_size(&label, &style)?;
+        let (w, h) = (w as i32 / 2 + 3, h as i32 + 2);
+        // A pale box behind the label keeps it readable where a line passes.
         let marker = EmptyElement::at((p[0], p[1]))
+            + Rectangle::new([(-w, -8 - h), (w, -8)], WHITE.mix(0.8).filled())
             + Rectangle::new([(-9, -5), (9, 5)], colour.filled())
             + Rectangle::new([(-9, -5), (9, 5)], BLACK.stroke_width(1))
-            + Text::new(label, (0, -9), text(15, HPos::Center, VPos::Bottom));
+            + Text::new(label, (0, -9), style);
         chart.plotting_area().draw(&marker)?;
     }
     Ok(())
