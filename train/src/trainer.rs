@@ -151,6 +151,11 @@ pub fn train(
         tracing::info!(?row, "epoch done");
         let provenance = provenance(opts, epoch);
         model.save(opts.out_dir.join("last.safetensors"), &provenance)?;
+        // An MSE-stage checkpoint has untrained variances: once the NLL stage starts, only its
+        // epochs compete for best.safetensors.
+        if epoch == cfg.mse_warmup_epochs {
+            best.0 = f64::INFINITY;
+        }
         if mean_rmse < best.0 {
             best = (mean_rmse, epoch);
             model.save(opts.out_dir.join("best.safetensors"), &provenance)?;

@@ -39,6 +39,7 @@ fn trains_both_stages_and_resumes() {
     let summary = train(&cfg, &train_set, &val, &opts).expect("train");
     assert_eq!(summary.epochs.iter().map(|e| e.stage).collect::<Vec<_>>(), ["mse", "nll"]);
     assert!(summary.epochs.iter().all(|e| e.train_loss.is_finite()));
+    assert_eq!(summary.best_epoch, 1, "only NLL-stage epochs compete for the best checkpoint");
 
     let best = Gimtp::from_file(&summary.best_path).expect("best checkpoint loads");
     assert_eq!(best.provenance().get("seed").map(String::as_str), Some("1"));
