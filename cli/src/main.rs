@@ -1,6 +1,9 @@
 //! `lanecast`: the command-line tool. One module per subcommand.
 
+mod ablate;
+mod demo;
 mod eval;
+mod plot;
 mod predict;
 mod preprocess;
 mod simulate;
@@ -30,6 +33,12 @@ enum Command {
     Train(train::Args),
     /// RMSE, NLL and intention accuracy of weights on recordings or a cache, beside constant velocity.
     Eval(eval::Args),
+    /// Train the three ablations of Table III beside the full model on the same data and seed.
+    Ablate(ablate::Args),
+    /// Draw one sample's prediction like the paper's Figures 9-11 (PNG and SVG).
+    Plot(plot::Args),
+    /// Stream a simulated recording through lanecastd and report predictions, error and latency.
+    Demo(demo::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -40,5 +49,8 @@ fn main() -> anyhow::Result<()> {
         Command::Stats(args) => stats::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Ablate(args) => ablate::run(&args),
+        Command::Plot(args) => plot::run(&args),
+        Command::Demo(args) => demo::run(&args),
     }
 }

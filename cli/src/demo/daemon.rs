@@ -1,0 +1,90 @@
+//! The demo's daemon: a running `lanecastd`, or one started here and stopped at the end.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use lanecast_client::{Client, ClientConfig, ClientError};
+
+/// How long a freshly started daemon may take to load its model and open the service.
+const START_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// A `lanecastd` this process started; stopped with SIGTERM when dropped.
+#[derive(Debug)]
+pub struct OwnedDaemon {
+    child: Child,
+}
+
+impl Drop for OwnedDaemon {
+    fn drop(&mut self) {
+        let terminated = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .is_ok_and(|s| s.success());
+        if !terminated {
+            let _ = self.child.kill();
+        }
+        let _ = self.child.wait();
+    }
+}
+
+/// Connects to the daemon serving `config`'s service, starting `lanecastd` first if none does.
+pub fn connect_or_start(
+    config: &ClientConfig,
+    daemon: Option<&Path>,
+) -> anyhow::Result<(Client, Option<OwnedDaemon>)> {
+    match Client::connect(config.clone()) {
+        Ok(client) => {
+            println!("using the lanecastd already serving '{}'", config.service_name());
+            return Ok((client, None));
+        }
+        Err(ClientError::NoDaemon { .. }) => {}
+        Err(e) => return Err(e.into()),
+    }
+    let exe = daemon.map_or_else(find_lanecastd, |p| Ok(p.to_path_buf()))?;
+    println!("starting {} on '{}'", exe.display(), config.service_name());
+    let child = Command::new(&exe)
+        .args(["--service", config.service_name()])
+        .spawn()
+        .with_context(|| format!("starting {}", exe.display()))?;
+    let mut owned = OwnedDaemon { child };
+    let client = wait_until_serving(config, &mut owned)?;
+    Ok((client, Some(owned)))
+}
+
+fn wait_until_serving(config: &ClientConfig, daemon: &mut OwnedDaemon) -> anyhow::Result<Client> {
+    let start = Instant::now();
+    loop {
+        match Client::connect(config.clone()) {
+            Ok(client) => return Ok(client),
+            Err(ClientError::NoDaemon { .. }) if start.elapsed() < START_TIMEOUT => {
+                if let Some(status) = daemon.child.try_wait()? {
+                    anyhow::bail!("lanecastd exited during start-up ({status}); its log is above");
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            Err(e) => return Err(e).context("waiting for the started lanecastd"),
+        }
+    }
+}
+
+/// `lanecastd` next to this executable (both land in `target/release`), else on `PATH`.
+fn find_lanecastd() -> anyhow::Result<PathBuf> {
+    let sibling = std::env::current_exe()?.with_file_name("lanecastd");
+    if sibling.is_file() {
+        return Ok(sibling);
+    }
+    let on_path = std::env::var_os("PATH")
+        .into_iter()
+        .flat_map(|p| std::env::split_paths(&p).collect::<Vec<_>>())
+        .map(|dir| dir.join("lanecastd"))
+        .find(|p| p.is_file());
+    on_path.with_context(|| {
+        format!(
+            "no lanecastd serves the service and none was found at {} or on PATH: \
+             build it with `cargo build --release`, pass --daemon PATH, or start one yourself",
+            sibling.display()
+        )
+    })
+}

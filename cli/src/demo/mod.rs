@@ -1,0 +1,307 @@
+//! `lanecast demo`: a simulated recording streamed through the client's frame builder to
+//! `lanecastd`, in real time or faster. One line a second with the predictions, their error
+//! against what then happened and the round-trip latency; a summary and a figure at the end.
+
+mod daemon;
+mod figure;
+mod score;
+mod stream;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use lanecast_client::{Client, ClientConfig, FrameBuilder, FrameBuilderConfig, ResponseView};
+use lanecast_data::sim::{simulate, SimConfig};
+use lanecast_data::{highd, Recording};
+use lanecast_schema::{Status, VehicleGroup};
+
+use score::{Issued, Latencies, Scorer, HORIZONS_S};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Base service name; a lanecastd is started on it unless one already serves it.
+    #[arg(long, default_value = lanecast_schema::DEFAULT_SERVICE)]
+    pub service: String,
+    /// The lanecastd executable to start (default: next to this one, else on PATH).
+    #[arg(long)]
+    pub daemon: Option<PathBuf>,
+    /// Stream the first recording of this highD directory instead of simulating one.
+    #[arg(long)]
+    pub highd: Option<PathBuf>,
+    /// Minutes of traffic to simulate.
+    #[arg(long, default_value_t = 1.0)]
+    pub minutes: f32,
+    /// Simulation seed (7 is a test seed: the shipped weights never saw it).
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Playback speed: 1 is real time, 10 ten times faster, 0 as fast as the daemon answers.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f32,
+    /// Target vehicles predicted per tick (one request carries all of them).
+    #[arg(long, default_value_t = 8)]
+    pub targets: usize,
+    /// The figure at the end: STEM.png and STEM.svg.
+    #[arg(long, default_value = "demo")]
+    pub out: PathBuf,
+    /// How long to wait for each response, in milliseconds.
+    #[arg(long, default_value_t = 5000)]
+    pub timeout_ms: u64,
+}
+
+/// Model step period of the frame builder and the shipped weights.
+const DT: f32 = 0.2;
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.speed >= 0.0 && args.speed.is_finite(), "--speed must be 0 or positive");
+    anyhow::ensure!((1..=64).contains(&args.targets), "--targets must be 1 to 64");
+    lanecast_client::protocol::quiet_iceoryx2_logs();
+    let (dir, _scratch) = recording_dir(args)?;
+    let rec = highd::read_dir(&dir, DT)?
+        .into_iter()
+        .next()
+        .with_context(|| format!("no recording in {}", dir.display()))?;
+    let config = ClientConfig::new().service(&args.service).max_groups_per_request(args.targets);
+    let (mut client, daemon) = daemon::connect_or_start(&config, args.daemon.as_deref())?;
+    let mut demo = Demo::new(args, &rec);
+    demo.stream(&mut client)?;
+    demo.summary();
+    drop(client);
+    drop(daemon);
+    demo.figure(&dir, &args.out)
+}
+
+/// The recording to stream: `--highd`, or a fresh simulation in a scratch directory that is
+/// removed at the end.
+fn recording_dir(args: &Args) -> anyhow::Result<(PathBuf, Option<Scratch>)> {
+    if let Some(dir) = &args.highd {
+        return Ok((dir.clone(), None));
+    }
+    let scratch = Scratch::new()?;
+    let cfg = SimConfig { minutes: args.minutes, seed: args.seed, ..SimConfig::default() };
+    let s = simulate(&cfg, &scratch.0, &mut |_, _| {}).context("simulating the demo recording")?;
+    println!(
+        "simulated {:.1} min of traffic (seed {}): {} vehicles, {} lane changes",
+        args.minutes, args.seed, s.vehicles, s.lane_changes
+    );
+    Ok((scratch.0.clone(), Some(scratch)))
+}
+
+#[derive(Debug)]
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new() -> anyhow::Result<Self> {
+        let dir = std::env::temp_dir().join(format!("lanecast-demo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Counters of one printed second.
+#[derive(Debug, Default)]
+struct Window {
+    groups: usize,
+    rejected: usize,
+    errors: usize,
+    round_trips: Latencies,
+    /// The strongest lane-change belief: (probability, direction, target id).
+    notable: Option<(f32, &'static str, u64)>,
+}
+
+struct Demo<'a> {
+    rec: &'a Recording,
+    args: &'a Args,
+    builders: BTreeMap<u8, FrameBuilder>,
+    scorer: Scorer,
+    round_trips: Latencies,
+    in_daemon: Latencies,
+    window: Window,
+    groups: usize,
+    rejected: BTreeMap<String, usize>,
+    errors: usize,
+}
+
+impl<'a> Demo<'a> {
+    fn new(args: &'a Args, rec: &'a Recording) -> Self {
+        let fb = FrameBuilderConfig::default();
+        let builders = stream::roads(rec).into_iter().map(|r| (r, FrameBuilder::new(fb))).collect();
+        Self {
+            rec,
+            args,
+            builders,
+            scorer: Scorer::new(DT),
+            round_trips: Latencies::default(),
+            in_daemon: Latencies::default(),
+            window: Window::default(),
+            groups: 0,
+            rejected: BTreeMap::new(),
+            errors: 0,
+        }
+    }
+
+    fn stream(&mut self, client: &mut Client) -> anyhow::Result<()> {
+        let steps = stream::steps(self.rec);
+        let per_second = (1.0 / DT).round() as u64;
+        let period = (self.args.speed > 0.0).then(|| Duration::from_secs_f32(DT / self.args.speed));
+        let start = Instant::now();
+        for (tick, step) in (0u64..).zip(steps.clone()) {
+            if let Some(period) = period {
+                let due = start + period.mul_f64(tick as f64);
+                std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            }
+            let groups = self.tick(tick, step);
+            if !groups.is_empty() {
+                self.ask(client, step, &groups);
+            }
+            self.scorer.resolve(self.rec, step);
+            if (tick + 1) % per_second == 0 {
+                self.print_second((step - steps.start + 1) as f32 * DT, step);
+            }
+        }
+        Ok(())
+    }
+
+    /// Feeds one step's objects to the frame builders; the groups to predict at this step.
+    fn tick(&mut self, tick: u64, step: i64) -> Vec<VehicleGroup> {
+        let timestamp_ns = (tick + 1) * (DT as f64 * 1e9) as u64;
+        let history = FrameBuilderConfig::default().history_len;
+        let per_road = self.args.targets.div_ceil(self.builders.len().max(1));
+        let mut groups = Vec::new();
+        for (&road, builder) in &mut self.builders {
+            let objects = stream::objects_at(self.rec, step, road);
+            builder.push_tick(timestamp_ns, &objects);
+            let eligible: Vec<u64> = objects
+                .iter()
+                .filter(|o| {
+                    stream::track(self.rec, o.id).is_some_and(|t| stream::has_history(t, step, history))
+                })
+                .map(|o| o.id)
+                .collect();
+            let room = self.args.targets - groups.len();
+            for id in stream::rotate_pick(&eligible, tick, per_road.min(room)) {
+                groups.extend(builder.build(id, u64::from(road), tick));
+            }
+        }
+        groups
+    }
+
+    fn ask(&mut self, client: &mut Client, step: i64, groups: &[VehicleGroup]) {
+        let sent = Instant::now();
+        match client.predict(groups, Duration::from_millis(self.args.timeout_ms)) {
+            Ok(view) => {
+                let ns = sent.elapsed().as_nanos() as u64;
+                self.round_trips.push(ns);
+                self.window.round_trips.push(ns);
+                self.take(step, groups, &view);
+            }
+            Err(e) => {
+                if self.window.errors == 0 {
+                    eprintln!("request failed: {e}");
+                }
+                self.window.errors += 1;
+                self.errors += 1;
+            }
+        }
+    }
+
+    fn take(&mut self, step: i64, groups: &[VehicleGroup], view: &ResponseView) {
+        if let Some(first) = view.first() {
+            self.in_daemon.push(first.timing.total_ns);
+        }
+        for (group, p) in groups.iter().zip(view.iter()) {
+            self.groups += 1;
+            self.window.groups += 1;
+            if p.status() != Some(Status::Ok) {
+                self.window.rejected += 1;
+                let reason = p.error().map_or_else(|| format!("{:?}", p.status()), |e| e.to_string());
+                *self.rejected.entry(reason).or_default() += 1;
+                continue;
+            }
+            let issued = Issued { step, group: Box::new(*group), prediction: Box::new(*p) };
+            let (prob, dir) = issued.lane_change();
+            if self.window.notable.is_none_or(|(best, _, _)| prob > best) {
+                self.window.notable = Some((prob, dir, group.target_id));
+            }
+            self.scorer.issue(issued);
+        }
+    }
+
+    fn print_second(&mut self, t: f32, step: i64) {
+        let w = std::mem::take(&mut self.window);
+        let vehicles: usize =
+            self.builders.keys().map(|&r| stream::objects_at(self.rec, step, r).len()).sum();
+        let notable = w.notable.map_or("-".to_string(), |(p, dir, id)| format!("#{id} {dir} {p:.2}"));
+        let [p50, p99] = w.round_trips.quantiles_ms([0.5, 0.99]);
+        let (f, cv) = (&self.scorer.fused, &self.scorer.constant_velocity);
+        println!(
+            "t {t:>5.0} s  {vehicles:>3} vehicles  {:>2} groups ({} rejected, {} failed)  lane change {notable:<14}  \
+             RMSE fused 1s {} 3s {} 5s {} m (CV 5s {})  round trip p50 {} p99 {} ms",
+            w.groups,
+            w.rejected,
+            w.errors,
+            num(f.at(0)),
+            num(f.at(2)),
+            num(f.at(4)),
+            num(cv.at(4)),
+            num(p50),
+            num(p99),
+        );
+    }
+
+    fn summary(&self) {
+        let s = &self.scorer;
+        println!("\n{} groups answered, {} requests failed", self.groups, self.errors);
+        for (reason, n) in &self.rejected {
+            println!("  rejected {n}: {reason}");
+        }
+        println!("\nRMSE (m) of {} scored predictions at 5 s", s.fused.count(4));
+        println!("{:<22}{}", "", HORIZONS_S.map(|h| format!("{:>8}", format!("{h} s"))).concat());
+        for (name, r) in [
+            ("fused", &s.fused),
+            ("most probable mode", &s.best_mode),
+            ("constant velocity", &s.constant_velocity),
+        ] {
+            println!(
+                "{name:<22}{}",
+                (0..HORIZONS_S.len()).map(|h| format!("{:>8}", num(r.at(h)))).collect::<String>()
+            );
+        }
+        let q = [0.5, 0.9, 0.99, 0.999, 1.0];
+        let fmt = |l: &Latencies| l.quantiles_ms(q).map(|v| format!("{:>8}", num(v))).concat();
+        println!(
+            "\nlatency (ms) over {} requests      p50     p90     p99   p99.9     max",
+            self.round_trips.len()
+        );
+        println!("{:<30}{}", "round trip", fmt(&self.round_trips));
+        println!("{:<30}{}", "in the daemon", fmt(&self.in_daemon));
+    }
+
+    fn figure(&self, dir: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
+        let Some((issued, truth)) = &self.scorer.showcase else {
+            println!("no prediction could be scored: no figure");
+            return Ok(());
+        };
+        let scene = figure::scene(issued, truth, dir, self.rec)?;
+        let files = lanecast_plot::render(&scene, out)?;
+        let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        println!("\nfigure of #{} at step {}: {}", issued.group.target_id, issued.step, names.join(", "));
+        Ok(())
+    }
+}
+
+/// Two decimals, or `-` while there is nothing to show yet.
+fn num(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.2}")
+    } else {
+        "-".to_string()
+    }
+}

@@ -1,0 +1,95 @@
+//! `lanecast demo` end to end: a real lanecastd process, real shared memory, a simulated
+//! recording streamed through the frame builder.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use lanecast_client::{Client, ClientConfig};
+
+fn lanecastd() -> PathBuf {
+    let path = Path::new(env!("CARGO_BIN_EXE_lanecast")).with_file_name("lanecastd");
+    assert!(path.is_file(), "{} is missing: run the tests with `cargo test --workspace`", path.display());
+    path
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lanecast-demo-test-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn demo(service: &str, out: &Path, extra: &[&str]) -> Output {
+    let output = Command::new(env!("CARGO_BIN_EXE_lanecast"))
+        .args(["demo", "--minutes", "0.3", "--speed", "0", "--targets", "4", "--service", service])
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "demo failed:\n{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    output
+}
+
+/// The numbers of the summary row `name` (RMSE at 1..5 s).
+fn row(stdout: &str, name: &str) -> Vec<f64> {
+    let line =
+        stdout.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("no {name} row:\n{stdout}"));
+    line[name.len()..].split_whitespace().map(|v| v.parse().unwrap()).collect()
+}
+
+#[test]
+fn demo_starts_a_daemon_scores_its_predictions_and_stops_it() {
+    let service = format!("lcdemo-{}", std::process::id());
+    let dir = scratch("own");
+    let daemon = lanecastd();
+    let output = demo(&service, &dir.join("fig"), &["--daemon", daemon.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains(&format!("starting {}", daemon.display())), "{stdout}");
+    let seconds = stdout.lines().filter(|l| l.starts_with("t ")).count();
+    assert!(seconds >= 15, "expected a line per simulated second:\n{stdout}");
+    for name in ["fused", "most probable mode", "constant velocity"] {
+        let rmse = row(&stdout, name);
+        assert_eq!(rmse.len(), 5, "{stdout}");
+        assert!(rmse.iter().all(|v| v.is_finite() && *v >= 0.0), "{name}: {rmse:?}");
+        assert!(rmse[4] > rmse[0], "error must grow with the horizon: {name} {rmse:?}");
+    }
+    let answered = stdout.lines().find(|l| l.contains("groups answered")).unwrap();
+    assert!(answered.ends_with(", 0 requests failed"), "{answered}");
+    assert!(!stdout.contains("rejected "), "every demo group has a full history:\n{stdout}");
+    for ext in ["png", "svg"] {
+        let f = dir.join(format!("fig.{ext}"));
+        assert!(std::fs::metadata(&f).map(|m| m.len() > 1000).unwrap_or(false), "{} missing", f.display());
+    }
+    // The daemon the demo started is gone with it.
+    assert!(Client::connect(ClientConfig::new().service(&service)).is_err());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn demo_uses_a_running_daemon_and_leaves_it_running() {
+    let service = format!("lcdemo-running-{}", std::process::id());
+    let mut daemon = Command::new(lanecastd())
+        .args(["--service", &service])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while Client::connect(ClientConfig::new().service(&service)).is_err() {
+        assert!(start.elapsed() < Duration::from_secs(60), "lanecastd never came up");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let dir = scratch("running");
+    let output = demo(&service, &dir.join("fig"), &[]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("using the lanecastd already serving"), "{stdout}");
+    assert!(daemon.try_wait().unwrap().is_none(), "the demo must not stop a daemon it did not start");
+    assert!(Client::connect(ClientConfig::new().service(&service)).is_ok());
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    let _ = std::fs::remove_dir_all(dir);
+}
