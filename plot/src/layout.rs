@@ -11,6 +11,10 @@ const TITLE_H: u32 = 56;
 const ROAD_H: u32 = 560;
 const PROBS_H: u32 = 380;
 const HEATMAP_H: u32 = 520;
+/// Row height for heatmaps of at most [`SHORT_ROWS`] rows (the daemon's 1 x 9 interaction rows):
+/// square cells leave the rest of a full row empty.
+const HEATMAP_SHORT_H: u32 = 300;
+const SHORT_ROWS: usize = 2;
 
 pub(crate) type Area<DB> = DrawingArea<DB, Shift>;
 pub(crate) type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
@@ -44,7 +48,7 @@ fn parts(scene: &Scene) -> Parts {
 pub(crate) fn height(scene: &Scene) -> u32 {
     let p = parts(scene);
     let rows = [(p.title, TITLE_H), (true, ROAD_H), (!p.probs.is_empty(), PROBS_H)];
-    let rows = rows.into_iter().chain([(!p.heatmaps.is_empty(), HEATMAP_H)]);
+    let rows = rows.into_iter().chain([(!p.heatmaps.is_empty(), heatmap_height(scene))]);
     rows.filter(|(on, _)| *on).map(|(_, h)| h).sum()
 }
 
@@ -79,6 +83,15 @@ where
         }
     }
     Ok(())
+}
+
+fn heatmap_height(scene: &Scene) -> u32 {
+    let rows = scene.adjacency_history.len().max(scene.adjacency_future.len());
+    if rows <= SHORT_ROWS {
+        HEATMAP_SHORT_H
+    } else {
+        HEATMAP_H
+    }
 }
 
 /// `n` equal columns of an area.

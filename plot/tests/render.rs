@@ -119,7 +119,8 @@ fn nan_and_empty_parts_render_without_panic() {
     };
     let paths = render(&scene, &dir.path().join("nan")).expect("render");
     let img = png_of(&paths);
-    assert_eq!((img.width(), img.height()), (WIDTH, 560 + 380 + 520));
+    // A one-row heatmap gets the short heatmap row.
+    assert_eq!((img.width(), img.height()), (WIDTH, 560 + 380 + 300));
     let svg = svg_of(&paths);
     // The fused line breaks at the NaN: two runs (the 1e30 point dropped) and its legend sample.
     assert_eq!(polylines(&svg, "#D62728"), 2 + 1);
