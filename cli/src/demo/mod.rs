@@ -82,7 +82,7 @@ fn recording_dir(args: &Args) -> anyhow::Result<(PathBuf, Option<Scratch>)> {
     let cfg = SimConfig { minutes: args.minutes, seed: args.seed, ..SimConfig::default() };
     let s = simulate(&cfg, &scratch.0, &mut |_, _| {}).context("simulating the demo recording")?;
     println!(
-        "simulated {:.1} min of traffic (seed {}): {} vehicles, {} lane changes",
+        "simulated {} min of traffic (seed {}): {} vehicles, {} lane changes",
         args.minutes, args.seed, s.vehicles, s.lane_changes
     );
     Ok((scratch.0.clone(), Some(scratch)))
@@ -241,12 +241,14 @@ impl<'a> Demo<'a> {
         let notable = w.notable.map_or("-".to_string(), |(p, dir, id)| format!("#{id} {dir} {p:.2}"));
         let [p50, p99] = w.round_trips.quantiles_ms([0.5, 0.99]);
         let (f, cv) = (&self.scorer.fused, &self.scorer.constant_velocity);
+        let mut problems = String::new();
+        if w.rejected + w.errors > 0 {
+            problems = format!("  ({} rejected, {} failed)", w.rejected, w.errors);
+        }
         println!(
-            "t {t:>5.0} s  {vehicles:>3} vehicles  {:>2} groups ({} rejected, {} failed)  lane change {notable:<14}  \
-             RMSE fused 1s {} 3s {} 5s {} m (CV 5s {})  round trip p50 {} p99 {} ms",
+            "t {t:>4.0} s  {vehicles:>3} vehicles  {:>2} groups  lane change {notable:<16}  \
+             RMSE 1/3/5 s {:>4} {:>4} {:>4} m (CV 5 s {:>4})  round trip p50 {} p99 {} ms{problems}",
             w.groups,
-            w.rejected,
-            w.errors,
             num(f.at(0)),
             num(f.at(2)),
             num(f.at(4)),
