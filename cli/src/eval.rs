@@ -9,17 +9,34 @@ use lanecast_train::evaluate;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
+    #[command(flatten)]
+    pub input: ModelOnSamples,
+    /// Print one JSON object (keys in the README) instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Weights and the samples to run them on (`eval` and `plot`).
+#[derive(Debug, clap::Args)]
+pub struct ModelOnSamples {
     /// Weights file; the shipped default weights when left out.
     #[arg(long)]
     pub weights: Option<PathBuf>,
     #[command(flatten)]
     pub source: SampleSource,
-    /// Which split to score: test, val, train or all.
+    /// Which split: test, val, train or all.
     #[arg(long, default_value = "test")]
     pub split: String,
-    /// Print one JSON object (keys in the README) instead of the table.
-    #[arg(long)]
-    pub json: bool,
+}
+
+impl ModelOnSamples {
+    /// The model and the split's samples; an empty split is an error.
+    pub fn load(&self) -> anyhow::Result<(Gimtp, Vec<Sample>)> {
+        let model = load_weights(self.weights.as_ref())?;
+        let samples = self.source.load(&self.split)?;
+        anyhow::ensure!(!samples.is_empty(), "no {} samples in the given data", self.split);
+        Ok((model, samples))
+    }
 }
 
 /// Where samples come from: exactly one of the three.
@@ -75,9 +92,7 @@ pub fn load_weights(path: Option<&PathBuf>) -> anyhow::Result<Gimtp> {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let model = load_weights(args.weights.as_ref())?;
-    let samples = args.source.load(&args.split)?;
-    anyhow::ensure!(!samples.is_empty(), "no {} samples in the given data", args.split);
+    let (model, samples) = args.input.load()?;
     let report = evaluate(&model, &samples, 64)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -12,18 +12,12 @@ use lanecast_model::GroupPrediction;
 use lanecast_plot::{ModeTrack, Scene};
 use lanecast_train::convert::to_input;
 
-use crate::eval::{load_weights, SampleSource};
+use crate::eval::ModelOnSamples;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Weights file; the shipped default weights when left out.
-    #[arg(long)]
-    pub weights: Option<PathBuf>,
     #[command(flatten)]
-    pub source: SampleSource,
-    /// Which split to draw from: test, val, train or all.
-    #[arg(long, default_value = "test")]
-    pub split: String,
+    pub input: ModelOnSamples,
     /// The N-th sample of the split (from 0).
     #[arg(long, conflicts_with = "target")]
     pub index: Option<usize>,
@@ -44,16 +38,14 @@ pub struct Args {
 const LANE_CHANGE_MIN_SHIFT_M: f32 = 2.0;
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let model = load_weights(args.weights.as_ref())?;
-    let samples = args.source.load(&args.split)?;
-    anyhow::ensure!(!samples.is_empty(), "no {} samples in the given data", args.split);
+    let (model, samples) = args.input.load()?;
     let sample = choose(&samples, args)?;
     let pred = model
         .predict(&[to_input(sample)])
         .context("running the model")?
         .pop()
         .context("the model returned no prediction")?;
-    let markings = match &args.source.highd {
+    let markings = match &args.input.source.highd {
         Some(dir) => lane_markings(dir, sample)?,
         None => Vec::new(),
     };
@@ -70,18 +62,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// The sample the flags ask for (see [`Args`]); by default the first lane-changing target.
 fn choose<'a>(samples: &'a [Sample], args: &Args) -> anyhow::Result<&'a Sample> {
     if let Some(n) = args.index {
-        return samples
-            .get(n)
-            .with_context(|| format!("--index {n}: the {} split has {} samples", args.split, samples.len()));
+        return samples.get(n).with_context(|| {
+            format!("--index {n}: the {} split has {} samples", args.input.split, samples.len())
+        });
     }
     let Some(id) = args.target else {
         return Ok(first_lane_change(samples).unwrap_or_else(|| {
-            println!("no lane change in the {} split: drawing its first sample", args.split);
+            println!("no lane change in the {} split: drawing its first sample", args.input.split);
             &samples[0]
         }));
     };
     let mine: Vec<&Sample> = samples.iter().filter(|s| s.target == id).collect();
-    anyhow::ensure!(!mine.is_empty(), "target {id} has no sample in the {} split", args.split);
+    anyhow::ensure!(!mine.is_empty(), "target {id} has no sample in the {} split", args.input.split);
     match args.frame {
         Some(frame) => mine.iter().copied().find(|s| s.frame == frame).with_context(|| {
             let frames: Vec<String> = mine.iter().map(|s| s.frame.to_string()).collect();

@@ -112,6 +112,8 @@ struct Window {
     rejected: usize,
     errors: usize,
     round_trips: Latencies,
+    /// Vehicles seen at the window's last step.
+    vehicles: usize,
     /// The strongest lane-change belief: (probability, direction, target id).
     notable: Option<(f32, &'static str, u64)>,
 }
@@ -163,7 +165,7 @@ impl<'a> Demo<'a> {
             }
             self.scorer.resolve(self.rec, step);
             if (tick + 1) % per_second == 0 {
-                self.print_second((step - steps.start + 1) as f32 * DT, step);
+                self.print_second((step - steps.start + 1) as f32 * DT);
             }
         }
         Ok(())
@@ -175,8 +177,10 @@ impl<'a> Demo<'a> {
         let history = FrameBuilderConfig::default().history_len;
         let per_road = self.args.targets.div_ceil(self.builders.len().max(1));
         let mut groups = Vec::new();
+        self.window.vehicles = 0;
         for (&road, builder) in &mut self.builders {
             let objects = stream::objects_at(self.rec, step, road);
+            self.window.vehicles += objects.len();
             builder.push_tick(timestamp_ns, &objects);
             let eligible: Vec<u64> = objects
                 .iter()
@@ -234,10 +238,9 @@ impl<'a> Demo<'a> {
         }
     }
 
-    fn print_second(&mut self, t: f32, step: i64) {
+    fn print_second(&mut self, t: f32) {
         let w = std::mem::take(&mut self.window);
-        let vehicles: usize =
-            self.builders.keys().map(|&r| stream::objects_at(self.rec, step, r).len()).sum();
+        let vehicles = w.vehicles;
         let notable = w.notable.map_or("-".to_string(), |(p, dir, id)| format!("#{id} {dir} {p:.2}"));
         let [p50, p99] = w.round_trips.quantiles_ms([0.5, 0.99]);
         let (f, cv) = (&self.scorer.fused, &self.scorer.constant_velocity);
