@@ -16,15 +16,23 @@ pub struct OwnedDaemon {
     child: Child,
 }
 
+/// How long a SIGTERM'd daemon may take to shut down before it is killed.
+const STOP_TIMEOUT: Duration = Duration::from_secs(10);
+
 impl Drop for OwnedDaemon {
     fn drop(&mut self) {
         let terminated = Command::new("kill")
             .args(["-TERM", &self.child.id().to_string()])
             .status()
             .is_ok_and(|s| s.success());
-        if !terminated {
-            let _ = self.child.kill();
+        let start = Instant::now();
+        while terminated && start.elapsed() < STOP_TIMEOUT {
+            if !matches!(self.child.try_wait(), Ok(None)) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
         }
+        let _ = self.child.kill();
         let _ = self.child.wait();
     }
 }
