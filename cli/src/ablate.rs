@@ -9,7 +9,7 @@ use lanecast_model::Gimtp;
 use lanecast_train::{evaluate, train, EvalReport};
 use serde::Serialize;
 
-use crate::train::{options, split_for_training, ModelArgs, ScheduleArgs};
+use crate::train::{options, provenance, split_for_training, ModelArgs, ScheduleArgs};
 
 /// The variants of Table III: (name, `--ablation` value).
 const VARIANTS: [(&str, Option<&str>); 4] = [
@@ -109,9 +109,7 @@ fn run_variant(
     };
     let cfg = model_args.config()?;
     println!("\n== {name} ({tag})");
-    let mut provenance = std::collections::BTreeMap::new();
-    provenance.insert("data".into(), args.cache.display().to_string());
-    provenance.insert("ablation".into(), tag.to_string());
+    let provenance = provenance(&args.cache, &model_args, &args.schedule);
     let opts = options(&args.schedule, args.out.join(tag), args.resume, provenance);
     let summary = train(&cfg, train_set, val, &opts).with_context(|| format!("training {name}"))?;
     let model = load(&summary.best_path)?;

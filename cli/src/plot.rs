@@ -139,7 +139,8 @@ fn positions(steps: &[lanecast_data::samples::NodeStates], node: usize) -> Vec<[
     present.map(|f| [f[feature::X], f[feature::Y]]).collect()
 }
 
-fn mode_label(lat: usize, lon: usize) -> String {
+/// `keep / constant`: the intention names of a mode (`?` for an unknown index).
+pub(crate) fn mode_label(lat: usize, lon: usize) -> String {
     let name = |l: Option<&'static str>| l.unwrap_or("?");
     let lat = name(u8::try_from(lat).ok().and_then(Lateral::from_index).map(Lateral::name));
     let lon = name(u8::try_from(lon).ok().and_then(Longitudinal::from_index).map(Longitudinal::name));

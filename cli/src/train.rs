@@ -1,7 +1,7 @@
 //! `lanecast train`: GIMTP on a sample cache, checkpoints and a CSV log in `--out`.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use lanecast_data::{SampleCache, Split};
@@ -97,7 +97,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         val.len(),
         args.model.preset
     );
-    let opts = options(&args.schedule, args.out.clone(), args.resume, provenance(args));
+    let opts = options(
+        &args.schedule,
+        args.out.clone(),
+        args.resume,
+        provenance(&args.cache, &args.model, &args.schedule),
+    );
     let summary = train(&cfg, &train_set, &val, &opts)?;
     for e in &summary.epochs {
         println!(
@@ -150,12 +155,13 @@ pub fn options(
     }
 }
 
-fn provenance(args: &Args) -> BTreeMap<String, String> {
+/// What a checkpoint records about how it was made (`train` and `ablate`).
+pub fn provenance(cache: &Path, model: &ModelArgs, schedule: &ScheduleArgs) -> BTreeMap<String, String> {
     let mut p = BTreeMap::new();
-    p.insert("data".into(), args.cache.display().to_string());
-    p.insert("preset".into(), args.model.preset.clone());
-    p.insert("ablation".into(), args.model.ablation.clone().unwrap_or_else(|| "none".into()));
-    p.insert("max_samples".into(), args.schedule.max_samples.map_or("all".into(), |m| m.to_string()));
+    p.insert("data".into(), cache.display().to_string());
+    p.insert("preset".into(), model.preset.clone());
+    p.insert("ablation".into(), model.ablation.clone().unwrap_or_else(|| "none".into()));
+    p.insert("max_samples".into(), schedule.max_samples.map_or("all".into(), |m| m.to_string()));
     if let Some(commit) = git_commit() {
         p.insert("commit".into(), commit);
     }

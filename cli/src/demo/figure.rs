@@ -8,9 +8,7 @@ use lanecast_schema::N_NODES;
 
 use super::score::Issued;
 use super::stream;
-
-const LATERAL: [&str; 3] = ["keep", "left", "right"];
-const LONGITUDINAL: [&str; 3] = ["constant", "accelerate", "decelerate"];
+use crate::plot::mode_label;
 
 /// A figure of `issued` in its own frame (origin at the target's last position).
 pub fn scene(issued: &Issued, truth: &[[f32; 2]], dir: &Path, rec: &Recording) -> anyhow::Result<Scene> {
@@ -28,11 +26,7 @@ pub fn scene(issued: &Issued, truth: &[[f32; 2]], dir: &Path, rec: &Recording) -
         .modes
         .iter()
         .map(|m| ModeTrack {
-            label: format!(
-                "{} / {}",
-                LATERAL[m.lateral as usize % 3],
-                LONGITUDINAL[m.longitudinal as usize % 3]
-            ),
+            label: mode_label(m.lateral.into(), m.longitudinal.into()),
             probability: m.probability,
             points: m.trajectory[..f].iter().map(|g| g.mu).collect(),
         })

@@ -3,7 +3,7 @@
 use std::collections::VecDeque;
 
 use lanecast_data::Recording;
-use lanecast_schema::{Prediction, VehicleGroup};
+use lanecast_schema::{Prediction, VehicleGroup, VehicleState};
 
 use super::stream;
 
@@ -20,10 +20,15 @@ pub struct Issued {
 }
 
 impl Issued {
+    /// The target at the last history step.
+    fn now(&self) -> &VehicleState {
+        let last = (self.group.n_steps as usize).saturating_sub(1);
+        &self.group.states[last][0]
+    }
+
     /// Where the target was at the last history step: the origin of the prediction's frame.
     pub fn origin(&self) -> [f32; 2] {
-        let last = (self.group.n_steps as usize).saturating_sub(1);
-        self.group.states[last][0].position
+        self.now().position
     }
 
     /// The target's actual positions 1..=F steps later in the prediction's frame, as far as
@@ -113,8 +118,7 @@ impl Scorer {
     fn score(&mut self, rec: &Recording, issued: Issued) {
         let truth = issued.truth(rec);
         let p = &issued.prediction;
-        let last = (issued.group.n_steps as usize).saturating_sub(1);
-        let v = issued.group.states[last][0].velocity;
+        let v = issued.now().velocity;
         let best = p.most_probable_mode();
         for (h, &s) in HORIZONS_S.iter().enumerate() {
             let k = s * self.steps_per_s;
