@@ -2,32 +2,21 @@
 //! Table III for one epoch on a handful of samples, and read back the table it writes.
 #![allow(clippy::unwrap_used)]
 
-use std::path::Path;
-use std::process::Command;
-
-fn lanecast(args: &[&str], dir: &Path) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_lanecast")).args(args).current_dir(dir).output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "lanecast {args:?} failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    stdout
-}
+mod common;
+use common::lanecast;
 
 #[test]
 fn ablate_trains_every_variant_on_the_same_data_and_tabulates_them() {
     let dir = std::env::temp_dir().join(format!("lanecast-ablate-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    lanecast(&["simulate", "--out", "rec", "--minutes", "0.5", "--seed", "3"], &dir);
-    lanecast(&["preprocess", "--highd", "rec", "--out", "cache.bin"], &dir);
+    lanecast(["simulate", "--out", "rec", "--minutes", "0.5", "--seed", "3"], Some(&dir));
+    lanecast(["preprocess", "--highd", "rec", "--out", "cache.bin"], Some(&dir));
     let stdout = lanecast(
-        &["ablate", "--cache", "cache.bin", "--out", "ab", "--epochs", "1", "--mse-epochs", "0"]
+        ["ablate", "--cache", "cache.bin", "--out", "ab", "--epochs", "1", "--mse-epochs", "0"]
             .into_iter()
             .chain(["--max-samples", "48", "--batch", "24", "--seed", "5"])
             .collect::<Vec<_>>(),
-        &dir,
+        Some(&dir),
     );
     let table = std::fs::read_to_string(dir.join("ab/ablation.md")).unwrap();
     assert!(stdout.contains(&table), "the printed table is the written one");

@@ -3,6 +3,9 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+use common::lanecast;
+
 /// Width and height from a PNG's signature and IHDR chunk.
 fn png_size(path: &Path) -> (u32, u32) {
     let bytes = std::fs::read(path).expect("read png");
@@ -17,25 +20,13 @@ fn png_size(path: &Path) -> (u32, u32) {
 fn plot_a_simulated_lane_change() {
     let dir = std::env::temp_dir().join(format!("lanecast-plot-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let exe = env!("CARGO_BIN_EXE_lanecast");
+    std::fs::create_dir_all(&dir).expect("scratch dir");
     let rec = dir.join("highd");
-    let out = Command::new(exe)
-        .args(["simulate", "--minutes", "1", "--seed", "9", "--out"])
-        .arg(&rec)
-        .output()
-        .expect("run simulate");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    lanecast(["simulate", "--minutes", "1", "--seed", "9", "--out", "highd"], Some(&dir));
 
     let stem = dir.join("figs").join("fig");
-    let out = Command::new(exe)
-        .args(["plot", "--highd"])
-        .arg(&rec)
-        .arg("--out")
-        .arg(&stem)
-        .output()
-        .expect("run plot");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stem = stem.to_str().expect("utf-8 temp path");
+    let stdout = lanecast(["plot", "--highd", "highd", "--out", stem], Some(&dir));
     let (png, svg) = (dir.join("figs/fig.png"), dir.join("figs/fig.svg"));
     assert!(stdout.contains(&format!("wrote {}", png.display())), "{stdout}");
     assert!(stdout.contains(&format!("wrote {}", svg.display())), "{stdout}");
@@ -48,7 +39,7 @@ fn plot_a_simulated_lane_change() {
     let svg = std::fs::read_to_string(&svg).expect("read svg");
     assert!(svg.contains("GIMTP prediction: recording 1") && svg.contains("lane markings"));
 
-    let bad = Command::new(exe)
+    let bad = Command::new(env!("CARGO_BIN_EXE_lanecast"))
         .args(["plot", "--index", "1000000", "--highd"])
         .arg(&rec)
         .arg("--out")

@@ -1,0 +1,20 @@
+//! Shared by the CLI tests: run the `lanecast` binary and insist that it succeeds.
+#![allow(dead_code)]
+
+use std::ffi::OsStr;
+use std::path::Path;
+use std::process::Command;
+
+/// Runs `lanecast ARGS` (in `cwd` when given) and returns its stdout; panics with both streams
+/// if it fails.
+pub fn lanecast<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>, cwd: Option<&Path>) -> String {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_lanecast"));
+    cmd.args(args);
+    if let Some(dir) = cwd {
+        cmd.current_dir(dir);
+    }
+    let out = cmd.output().expect("run lanecast");
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "lanecast failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    stdout
+}
