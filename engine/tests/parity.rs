@@ -26,6 +26,11 @@ fn check(
     chunk: Option<usize>,
     future_weights: bool,
 ) -> Result<usize, Box<dyn std::error::Error>> {
+    let no_fma = isa == Isa::Portable && !cfg!(any(target_feature = "fma", target_arch = "aarch64"));
+    // Without hardware FMA every product rounds twice; eq. 9-12 amplify that in the predicted
+    // states of untrained weights to 3e-4 in the future interaction weights (a tiny ablation,
+    // 2026-12-15), so the portable kernels of such a build are held to the other outputs only.
+    let future_weights = future_weights && !no_fma;
     let std = model.feature_stats().std.clone();
     let state_std = [std[0], std[1], std[2], std[3]];
     let want = model.predict(groups)?;
@@ -50,11 +55,7 @@ fn check(
             }
         }
     }
-    let tol = if isa == Isa::Portable && !cfg!(any(target_feature = "fma", target_arch = "aarch64")) {
-        TOL_NO_FMA
-    } else {
-        TOL
-    };
+    let tol = if no_fma { TOL_NO_FMA } else { TOL };
     assert!(worst.0 <= tol, "{isa}, {threads} thread(s): {} beyond tolerance at {}", worst.0, worst.1);
     Ok(skipped)
 }
@@ -86,9 +87,7 @@ fn paper_preset_matches_candle() -> TestResult {
     let cfg = GimtpConfig::paper();
     let groups = parity_groups(&cfg, 40);
     let model = seeded(&cfg, 5, &groups)?;
-    // Seeded (untrained) weights predict futures whose gaps eq. 9-12 amplify past f32 parity
-    // (open: issue 10); the shipped weights' future interaction weights are compared above.
-    check(&model, &groups, Isa::detect(), 1, None, false)?;
+    check(&model, &groups, Isa::detect(), 1, None, true)?;
     Ok(())
 }
 
@@ -112,7 +111,7 @@ fn every_ablation_matches_candle() -> TestResult {
     ] {
         let model = seeded(&cfg, 3, &groups)?;
         for isa in isas() {
-            check(&model, &groups, isa, 1, Some(7), false).map_err(|e| format!("{name}: {e}"))?;
+            check(&model, &groups, isa, 1, Some(7), true).map_err(|e| format!("{name}: {e}"))?;
         }
     }
     Ok(())
