@@ -1,4 +1,5 @@
-//! Runs the fast engine in a loop for a profiler: `profile_forward [small|paper] [batch] [seconds] [network]`.
+//! Runs the fast engine in a loop for a profiler: `profile_forward [small|paper] [batch] [seconds] [network]`
+//! (`THREADS` and `CHUNK` set the session's compute threads and groups per chunk).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -13,9 +14,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let secs: f64 = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(5.0);
     let network_only = args.get(4).is_some_and(|v| v == "network");
     let threads: usize = std::env::var("THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    let chunk: Option<usize> = std::env::var("CHUNK").ok().and_then(|v| v.parse().ok());
     let model = seeded_model(&cfg)?;
     let net = Arc::new(Network::from_model(&model, Isa::detect())?);
-    let mut s = Session::new(net, &SessionOptions { max_batch: b, threads, ..Default::default() })?;
+    let mut s = Session::new(net, &SessionOptions { max_batch: b, threads, chunk, ..Default::default() })?;
     for (i, g) in scenes(&cfg, b).iter().enumerate() {
         s.stage_input(i, g)?;
     }
