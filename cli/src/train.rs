@@ -68,6 +68,10 @@ pub struct ScheduleArgs {
     /// weights, time maps): keeps neighbouring future steps alike (model/README.md); 0 is off.
     #[arg(long, default_value_t = LossConfig::default().horizon_smoothness)]
     pub horizon_smoothness: f32,
+    /// Weight of the intention cross-entropy (alpha of eq. 36; the paper's is 0.2). When few
+    /// future steps are lane changes, a small weight lets the classifier settle on keep-lane.
+    #[arg(long, default_value_t = LossConfig::default().alpha)]
+    pub intention_weight: f32,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Use at most this many training samples (the first ones after a seeded shuffle).
@@ -232,6 +236,7 @@ pub fn options(
         loss: LossConfig {
             mse_warmup_epochs: s.mse_epochs,
             horizon_smoothness: s.horizon_smoothness,
+            alpha: s.intention_weight,
             ..LossConfig::default()
         },
         seed: s.seed,
