@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use lanecast_client::{ClientConfig, WaitStrategy};
 use lanecast_load::{probe, LoadConfig, Report, Row};
 
@@ -113,7 +114,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.clients as f64 * args.rate * args.groups as f64
     );
     println!("{}", Row::HEADER);
-    let report = lanecast_load::run(&config, pid, |row| println!("{}", row.line()));
+    let _ = SignalHandler::last_signal(); // Ctrl-C now stops the load instead of the process
+    let report = lanecast_load::run_until(&config, pid, SignalHandler::termination_requested, |row| {
+        println!("{}", row.line())
+    });
     println!("{}", "-".repeat(Row::HEADER.len()));
     println!("{}", report.total.line());
     let after = pid.map(|pid| shm_files_settle(pid, report.daemon_before.map(|s| s.shm_files)));
@@ -125,6 +129,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("report written to {}", path.display());
     }
     drop(owned);
+    anyhow::ensure!(
+        !report.interrupted,
+        "interrupted after {:.0} s of {:.0}: the rows and the report above cover the time until then",
+        report.total.t_s,
+        args.minutes * 60.0
+    );
     let kept_files = matches!((report.daemon_before, after), (Some(b), Some(a)) if a.shm_files > b.shm_files);
     anyhow::ensure!(report.nothing_lost(), "{} of {} requests lost", report.lost, report.total.sent);
     anyhow::ensure!(!kept_files, "the daemon holds more shared-memory files than before the load");
@@ -158,11 +168,12 @@ fn summary(r: &Report, after: Option<probe::Sample>) {
     if let (Some(b), Some(a)) = (r.daemon_before, after) {
         let mb = |kb: u64| kb as f64 / 1024.0;
         println!(
-            "daemon: RSS {:.1} MB before, peak {:.1} MB, drift after the first row {} kB; fds {} -> {}; \
-             shm files {} -> {}",
+            "daemon: RSS {:.1} MB before, peak {:.1} MB, drift after the first row {} kB ({} kB of it \
+             anonymous); fds {} -> {}; shm files {} -> {}",
             mb(b.rss_kb),
             mb(r.peak_rss_kb.unwrap_or(0)),
             r.rss_drift_after_warmup_kb.map_or("-".into(), |d| d.to_string()),
+            r.rss_anon_drift_after_warmup_kb.map_or("-".into(), |d| d.to_string()),
             b.fds,
             a.fds,
             b.shm_files,

@@ -10,6 +10,7 @@ pub mod probe;
 mod report;
 
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -86,22 +87,37 @@ impl Tally {
 /// Runs the load; `daemon_pid` (if known) is probed at every row; `on_row` sees each row as it
 /// is made (for a live table). Client threads that cannot connect count their requests as
 /// failed (`no_daemon`, `limit`) and keep trying.
-pub fn run(config: &LoadConfig, daemon_pid: Option<u32>, mut on_row: impl FnMut(&Row)) -> Report {
+pub fn run(config: &LoadConfig, daemon_pid: Option<u32>, on_row: impl FnMut(&Row)) -> Report {
+    run_until(config, daemon_pid, || false, on_row)
+}
+
+/// [`run`], stopped early once `stop()` returns true (checked every 20 ms, e.g. on Ctrl-C):
+/// the clients send nothing more, wait for what is in flight, and the report covers the time
+/// until then (`Report::interrupted`).
+pub fn run_until(
+    config: &LoadConfig,
+    daemon_pid: Option<u32>,
+    stop: impl Fn() -> bool,
+    mut on_row: impl FnMut(&Row),
+) -> Report {
     let tally = Arc::new(Mutex::new(Tally::default()));
+    let stopping = Arc::new(AtomicBool::new(false));
     let start = Instant::now() + Duration::from_millis(200);
     let end = start + config.duration;
     let first = daemon_pid.and_then(probe::sample);
     let threads: Vec<_> = (0..config.clients)
         .map(|k| {
-            let config = config.clone();
-            let tally = tally.clone();
-            std::thread::spawn(move || client_loop(k, &config, start, end, &tally))
+            let (config, tally, stopping) = (config.clone(), tally.clone(), stopping.clone());
+            std::thread::spawn(move || client_loop(k, &config, start, end, &stopping, &tally))
         })
         .collect();
     let mut rows = Vec::new();
     let mut total = Tally::default();
     let mut next = start + config.interval;
     loop {
+        if !stopping.load(Ordering::Relaxed) && stop() {
+            stopping.store(true, Ordering::Relaxed);
+        }
         let done = threads.iter().all(|t| t.is_finished());
         let now = Instant::now();
         if now >= next || done {
@@ -122,7 +138,9 @@ pub fn run(config: &LoadConfig, daemon_pid: Option<u32>, mut on_row: impl FnMut(
         crossed += t.join().unwrap_or(1);
     }
     let summary = Row::new(0, Instant::now().saturating_duration_since(start), &mut total, daemon_pid);
-    Report::new(config, rows, summary, crossed, first)
+    let mut report = Report::new(config, rows, summary, crossed, first);
+    report.interrupted = stopping.load(Ordering::Relaxed);
+    report
 }
 
 fn merge(total: &mut Tally, t: Tally) {
@@ -142,7 +160,14 @@ struct InFlight {
 }
 
 /// One open-loop client; returns the number of crossed answers it saw.
-fn client_loop(k: usize, config: &LoadConfig, start: Instant, end: Instant, tally: &Mutex<Tally>) -> u64 {
+fn client_loop(
+    k: usize,
+    config: &LoadConfig,
+    start: Instant,
+    end: Instant,
+    stopping: &AtomicBool,
+    tally: &Mutex<Tally>,
+) -> u64 {
     if let Some(&cpu) = config.cpus.get(k % config.cpus.len().max(1)) {
         pin_to(cpu);
     }
@@ -159,8 +184,12 @@ fn client_loop(k: usize, config: &LoadConfig, start: Instant, end: Instant, tall
     let mut request = 0u64;
     let mut crossed = 0;
     let lock = || tally.lock().unwrap_or_else(|e| e.into_inner());
+    let mut end = end;
     loop {
         let now = Instant::now();
+        if stopping.load(Ordering::Relaxed) {
+            end = end.min(now);
+        }
         if now >= end && in_flight.is_empty() {
             return crossed;
         }

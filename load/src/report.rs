@@ -162,7 +162,13 @@ pub struct Report {
     /// RSS growth from the end of the first row (warm-up) to the end of the last row under load,
     /// in kB.
     pub rss_drift_after_warmup_kb: Option<i64>,
+    /// The same for the anonymous part of the RSS (heap and stacks): growth there is the
+    /// daemon's own memory; the rest of the RSS is mapped files and the first touch of
+    /// iceoryx2's preallocated shared-memory segments, bounded by their size.
+    pub rss_anon_drift_after_warmup_kb: Option<i64>,
     pub peak_rss_kb: Option<u64>,
+    /// Stopped before the configured duration (Ctrl-C): the report covers the time until then.
+    pub interrupted: bool,
 }
 
 impl Report {
@@ -175,11 +181,13 @@ impl Report {
     ) -> Self {
         debug_assert!(total.failed.crossed >= crossed);
         // Rows under load (the tail row after the last send is left out of the drift).
-        let rss: Vec<u64> =
-            rows.iter().filter(|r| r.sent > 0).filter_map(|r| r.daemon.map(|d| d.rss_kb)).collect();
-        let drift = match (rss.first(), rss.last()) {
-            (Some(&a), Some(&b)) if rss.len() > 1 => Some(b as i64 - a as i64),
-            _ => None,
+        let drift = |kb: fn(&Sample) -> u64| {
+            let v: Vec<u64> =
+                rows.iter().filter(|r| r.sent > 0).filter_map(|r| r.daemon.as_ref().map(kb)).collect();
+            match (v.first(), v.last()) {
+                (Some(&a), Some(&b)) if v.len() > 1 => Some(b as i64 - a as i64),
+                _ => None,
+            }
         };
         Self {
             settings: Settings {
@@ -194,7 +202,9 @@ impl Report {
             },
             lost: total.failed.total(),
             peak_rss_kb: rows.iter().filter_map(|r| r.daemon.map(|d| d.rss_kb)).max(),
-            rss_drift_after_warmup_kb: drift,
+            rss_drift_after_warmup_kb: drift(|s| s.rss_kb),
+            rss_anon_drift_after_warmup_kb: drift(|s| s.rss_anon_kb),
+            interrupted: false,
             daemon_before: before,
             rows,
             total,
