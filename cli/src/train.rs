@@ -72,6 +72,12 @@ pub struct ScheduleArgs {
     /// future steps are lane changes, a small weight lets the classifier settle on keep-lane.
     #[arg(long, default_value_t = LossConfig::default().alpha)]
     pub intention_weight: f32,
+    /// Weights of the lateral classes keep,left,right in the intention cross-entropy, e.g.
+    /// 1,8,8 when lane changes are rare; the saved weights have them taken back out of the
+    /// classifier (logit adjustment), so its probabilities keep the data's prior.
+    #[arg(long, value_delimiter = ',', num_args = 3, value_parser = positive_weight,
+          default_values_t = [1.0f32, 1.0, 1.0])]
+    pub lateral_weights: Vec<f32>,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Use at most this many training samples (the first ones after a seeded shuffle).
@@ -80,6 +86,13 @@ pub struct ScheduleArgs {
     /// Train each epoch on a fresh seeded draw of this many training samples (subsampling).
     #[arg(long)]
     pub samples_per_epoch: Option<usize>,
+}
+
+fn positive_weight(text: &str) -> Result<f32, String> {
+    match text.trim().parse::<f32>() {
+        Ok(w) if w.is_finite() && w > 0.0 => Ok(w),
+        _ => Err(format!("{text:?} is not a positive number")),
+    }
 }
 
 impl ModelArgs {
@@ -237,6 +250,10 @@ pub fn options(
             mse_warmup_epochs: s.mse_epochs,
             horizon_smoothness: s.horizon_smoothness,
             alpha: s.intention_weight,
+            lateral_weights: match s.lateral_weights.as_slice() {
+                &[keep, left, right] => [keep, left, right],
+                _ => LossConfig::default().lateral_weights, // clap takes exactly three
+            },
             ..LossConfig::default()
         },
         seed: s.seed,

@@ -27,15 +27,33 @@ pub struct LossConfig {
     /// Weight of [`horizon_roughness`], the penalty that couples neighbouring future steps'
     /// parameters (not in the paper; 0 turns it off).
     pub horizon_smoothness: f32,
+    /// Weights of the lateral classes (keep, left, right) in eq. 34's cross-entropy (not in the
+    /// paper; all 1 is the paper's loss). Rare lane changes weighted up give the classifier
+    /// their gradient; [`LossConfig::lateral_logit_offset`] then takes the weights back out of
+    /// the saved classifier (logit adjustment), so it predicts the data's own prior.
+    pub lateral_weights: [f32; 3],
 }
 
 impl Default for LossConfig {
     fn default() -> Self {
-        Self { alpha: 0.2, beta: 0.1, mse_warmup_epochs: 5, horizon_smoothness: 1.0 }
+        Self {
+            alpha: 0.2,
+            beta: 0.1,
+            mse_warmup_epochs: 5,
+            horizon_smoothness: 1.0,
+            lateral_weights: [1.0; 3],
+        }
     }
 }
 
 impl LossConfig {
+    /// What to add to the lateral logits of a model trained with `lateral_weights`: the
+    /// weighted cross-entropy is minimised by q(c | x) proportional to w_c p(c | x), so
+    /// subtracting ln w_c from the logits gives back p(c | x). Zeros for unit weights.
+    pub fn lateral_logit_offset(&self) -> [f32; 3] {
+        self.lateral_weights.map(|w| -w.ln())
+    }
+
     /// The stage of eq. 36 that `epoch` (from 0) trains with.
     pub fn stage(&self, epoch: usize) -> Stage {
         if epoch < self.mse_warmup_epochs {
@@ -121,6 +139,17 @@ pub fn cross_entropy(logits: &Tensor, onehot: &Tensor) -> Result<Tensor> {
     Ok((lp * onehot)?.sum(D::Minus1)?.neg()?.mean_all()?)
 }
 
+/// [`cross_entropy`] with every step's term multiplied by the weight of its true class.
+pub fn weighted_cross_entropy(logits: &Tensor, onehot: &Tensor, weights: &[f32; 3]) -> Result<Tensor> {
+    if weights.iter().all(|&w| w == 1.0) {
+        return cross_entropy(logits, onehot);
+    }
+    let lp = log_softmax(logits, D::Minus1)?;
+    let per_step = (lp * onehot)?.sum(D::Minus1)?.neg()?;
+    let w = onehot.broadcast_mul(&Tensor::new(weights, onehot.device())?)?.sum(D::Minus1)?;
+    Ok((per_step * w)?.mean_all()?)
+}
+
 /// Masked MSE of future states: `pred`, `truth` (B, F, N, 4), `mask` (B, F, N); the mean over
 /// the present node-steps and the 4 features.
 pub fn future_state_mse(pred: &Tensor, truth: &Tensor, mask: &Tensor) -> Result<Tensor> {
@@ -131,10 +160,19 @@ pub fn future_state_mse(pred: &Tensor, truth: &Tensor, mask: &Tensor) -> Result<
 
 /// All loss terms of a `ForwardMode::Train` output (pass 0 is the teacher-forced trajectory).
 pub fn loss_parts(out: &ForwardOutput, batch: &Batch) -> Result<LossParts> {
+    loss_parts_weighted(out, batch, &[1.0; 3])
+}
+
+/// [`loss_parts`] with the lateral cross-entropy weighted by class ([`LossConfig::lateral_weights`]).
+pub fn loss_parts_weighted(
+    out: &ForwardOutput,
+    batch: &Batch,
+    lateral_weights: &[f32; 3],
+) -> Result<LossParts> {
     let truth = batch.truth.as_ref().ok_or_else(|| ModelError::Input("losses need ground truth".into()))?;
     let traj = out.traj.narrow(1, 0, 1)?.squeeze(1)?; // (B, F, 5)
     let m = truth.intentions.squeeze(1)?; // (B, F, 6)
-    let ce = (cross_entropy(&out.lat_logits, &m.narrow(D::Minus1, 0, 3)?)?
+    let ce = (weighted_cross_entropy(&out.lat_logits, &m.narrow(D::Minus1, 0, 3)?, lateral_weights)?
         + cross_entropy(&out.lon_logits, &m.narrow(D::Minus1, 3, 3)?)?)?;
     let future_mse = match &out.future_states {
         Some(p) => future_state_mse(p, &truth.future_states, &truth.future_mask)?,
@@ -256,6 +294,32 @@ mod tests {
         let r = horizon_roughness(&[("fusion.w_map".to_string(), step.clone())])?.expect("w_map");
         assert!((r.to_scalar::<f32>()? - 2.0 / 12.0).abs() < 1e-6, "{r}");
         assert!(horizon_roughness(&[("decoder.mlp_d1.weight".to_string(), step)])?.is_none());
+        Ok(())
+    }
+
+    /// Weighted: every step's term times its class weight; the logit offset undoes the tilt
+    /// that the weights give the minimiser.
+    #[test]
+    fn weighted_cross_entropy_weighs_each_step_by_its_class() -> Result<()> {
+        let dev = Device::Cpu;
+        let logits = Tensor::zeros((1, 2, 3), candle_core::DType::F32, &dev)?;
+        let onehot = Tensor::new(&[[[1f32, 0.0, 0.0], [0.0, 1.0, 0.0]]], &dev)?;
+        let w = [1.0, 4.0, 2.0];
+        let v = weighted_cross_entropy(&logits, &onehot, &w)?.to_scalar::<f32>()?;
+        assert!((v - 1.098612 * (1.0 + 4.0) / 2.0).abs() < 1e-5, "{v}");
+        assert_eq!(weighted_cross_entropy(&logits, &onehot, &[1.0; 3])?.to_scalar::<f32>()?, {
+            cross_entropy(&logits, &onehot)?.to_scalar::<f32>()?
+        });
+        // The weighted minimiser for p = (0.9, 0.08, 0.02) is proportional to w p; adding the
+        // offset to its logits gives p back.
+        let p = [0.9f32, 0.08, 0.02];
+        let q: Vec<f32> = p.iter().zip(w).map(|(p, w)| p * w).collect();
+        let cfg = LossConfig { lateral_weights: w, ..LossConfig::default() };
+        let adjusted: Vec<f32> = q.iter().zip(cfg.lateral_logit_offset()).map(|(q, o)| q.ln() + o).collect();
+        let z: f32 = adjusted.iter().map(|a| a.exp()).sum();
+        for (a, p) in adjusted.iter().zip(p) {
+            assert!((a.exp() / z - p).abs() < 1e-6);
+        }
         Ok(())
     }
 

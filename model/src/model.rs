@@ -167,8 +167,23 @@ impl Gimtp {
     /// The same network on detached views of the parameters (shared storage, no backprop
     /// graph): what inference on a model under training should run on.
     pub fn detached(&self) -> Result<Self> {
-        let tensors: HashMap<String, Tensor> =
-            self.params.iter().map(|(k, t)| (k.clone(), t.detach())).collect();
+        self.rebuilt(|_, t| Ok(t))
+    }
+
+    /// [`Gimtp::detached`] with `offset` added to the lateral intention logits (the bias of
+    /// LatMLP's output layer): the logit adjustment after training with lateral class weights
+    /// ([`crate::LossConfig::lateral_logit_offset`]).
+    pub fn with_lateral_logit_offset(&self, offset: [f32; 3]) -> Result<Self> {
+        let shift = Tensor::new(&offset, &self.device)?;
+        self.rebuilt(|name, t| if name == "intention.lat_mlp.2.bias" { Ok((t + &shift)?) } else { Ok(t) })
+    }
+
+    /// The same network on detached views of the parameters, each passed through `edit`.
+    fn rebuilt(&self, edit: impl Fn(&str, Tensor) -> Result<Tensor>) -> Result<Self> {
+        let mut tensors = HashMap::with_capacity(self.params.len());
+        for (k, t) in &self.params {
+            tensors.insert(k.clone(), edit(k, t.detach())?);
+        }
         let model = Self::new(&self.cfg, VarBuilder::from_tensors(tensors, DType::F32, &self.device))?;
         Ok(model.with_feature_stats(self.stats.clone())?.with_provenance(self.provenance.clone()))
     }

@@ -11,7 +11,7 @@ use candle_core::backprop::GradStore;
 use candle_nn::VarMap;
 use lanecast_data::Sample;
 use lanecast_model::config::fnv1a64;
-use lanecast_model::loss::{loss_parts, training_loss, Stage};
+use lanecast_model::loss::{loss_parts_weighted, training_loss, Stage};
 use lanecast_model::{
     FeatureStats, ForwardMode, Gimtp, GimtpConfig, GroupInput, GroupTruth, LossConfig, ModelError,
 };
@@ -186,7 +186,10 @@ pub fn train(
             summary.interrupted = Some(epoch);
             break;
         };
-        let report = evaluate(&eval_model, val, opts.batch_size)?;
+        // What is validated and saved is the served classifier: the class weights of the
+        // lateral loss taken back out (a no-op with unit weights).
+        let served = eval_model.with_lateral_logit_offset(opts.loss.lateral_logit_offset())?;
+        let report = evaluate(&served, val, opts.batch_size)?;
         let mean_rmse = report.rmse_fused.iter().sum::<f64>() / report.rmse_fused.len().max(1) as f64;
         let stage = opts.loss.stage(epoch);
         let candidate = Best { epoch, nll_stage: stage == Stage::Nll, val_rmse_fused_mean: mean_rmse };
@@ -206,9 +209,9 @@ pub fn train(
         let provenance = provenance(opts, epoch);
         if is_best {
             state.best = Some(candidate);
-            write_atomic(&opts.out_dir.join(files::BEST), &model.to_safetensors_bytes(&provenance)?)?;
+            write_atomic(&opts.out_dir.join(files::BEST), &served.to_safetensors_bytes(&provenance)?)?;
         }
-        write_atomic(&opts.out_dir.join(files::LAST), &model.to_safetensors_bytes(&provenance)?)?;
+        write_atomic(&opts.out_dir.join(files::LAST), &served.to_safetensors_bytes(&provenance)?)?;
         adam.set_learning_rate(adam.learning_rate() * opts.lr_decay);
         state.epochs_done = epoch + 1;
         state.optimiser_steps = adam.step_count();
@@ -324,7 +327,8 @@ fn run_epoch(
         let truths: Vec<GroupTruth> = chunk.iter().map(|&i| data.truths[i].clone()).collect();
         let batch = model.batch(&inputs, Some(&truths))?;
         let out = model.forward(&batch, ForwardMode::Train)?;
-        let loss = training_loss(&opts.loss, &loss_parts(&out, &batch)?, model.named_parameters(), epoch)?;
+        let parts = loss_parts_weighted(&out, &batch, &opts.loss.lateral_weights)?;
+        let loss = training_loss(&opts.loss, &parts, model.named_parameters(), epoch)?;
         let value = f64::from(loss.to_scalar::<f32>()?);
         if !value.is_finite() {
             return Err(TrainError::Setup(format!(

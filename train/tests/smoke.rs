@@ -255,3 +255,26 @@ fn atomic_checkpoint() {
     assert_eq!(std::fs::read(&path).expect("read"), b"second");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Lateral class weights train a tilted classifier; what is saved has the tilt taken back out
+/// (its LatMLP bias is the trained one plus -ln w), while the resume state keeps the trained one.
+#[test]
+fn class_weights_are_taken_back_out_of_the_saved_classifier() {
+    let dir = scratch("lateral-weights");
+    let w = [1.0f32, 4.0, 2.0];
+    let opts = TrainOptions {
+        loss: LossConfig { mse_warmup_epochs: 1, lateral_weights: w, ..LossConfig::default() },
+        ..options(dir.clone(), 1)
+    };
+    run(&opts).expect("train");
+    let bias = |file: &str, key: &str| -> Vec<f32> {
+        let t = candle_core::safetensors::load(dir.join(file), &candle_core::Device::Cpu).expect(file);
+        t[key].to_vec1::<f32>().expect("bias")
+    };
+    let trained = bias(files::STATE, "param.intention.lat_mlp.2.bias");
+    let saved = bias(files::LAST, "intention.lat_mlp.2.bias");
+    for ((t, s), w) in trained.iter().zip(&saved).zip(w) {
+        assert!((s - (t - w.ln())).abs() < 1e-6, "saved {s}, trained {t}, weight {w}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
