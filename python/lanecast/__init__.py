@@ -20,6 +20,7 @@ from ._lanecast import (
     FrameBuilder,
     Groups,
     Predictions,
+    reload,
     status,
 )
 from .errors import (
@@ -30,6 +31,7 @@ from .errors import (
     LimitError,
     NoDaemonError,
     RejectedError,
+    ReloadError,
     TransportError,
 )
 
@@ -44,6 +46,7 @@ __all__ = [
     "FrameBuilder",
     "Groups",
     "Predictions",
+    "reload",
     "status",
     "errors",
     "BadRequestError",
@@ -53,5 +56,6 @@ __all__ = [
     "LimitError",
     "NoDaemonError",
     "RejectedError",
+    "ReloadError",
     "TransportError",
 ]

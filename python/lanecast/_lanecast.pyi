@@ -129,3 +129,8 @@ class Client:
 
 def status(service: str = "lanecast", timeout_s: float = 2.0) -> Dict[str, Any]:
     """The readiness probe: the status record as `lanecast stats --json` prints it."""
+
+def reload(service: str = "lanecast", timeout_s: float = 30.0) -> str:
+    """Reload the daemon's weights file (as SIGHUP does); the model version now serving (hex).
+
+    Raises ReloadError with the daemon's reason when the file fails validation."""

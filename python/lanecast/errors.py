@@ -29,6 +29,10 @@ class TransportError(LanecastError, OSError):
     """An iceoryx2 operation failed."""
 
 
+class ReloadError(LanecastError):
+    """The daemon could not load or validate its weights file again; the old model keeps serving."""
+
+
 class GroupError(LanecastError, ValueError):
     """A group given as arrays or dicts is malformed; the message names the field."""
 
@@ -42,4 +46,5 @@ __all__ = [
     "RejectedError",
     "TransportError",
     "GroupError",
+    "ReloadError",
 ]

@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use lanecast_client::json::{prediction_to_json, status_to_json};
-use lanecast_client::{read_status, status_text, ClientConfig, WaitStrategy};
+use lanecast_client::{read_status, request_reload, status_text, ClientConfig, ReloadOutcome, WaitStrategy};
 use lanecast_schema::{Gaussian2, Prediction, Status, N_MODES, N_NODES};
 use numpy::ndarray::{Array1, Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4};
@@ -314,4 +314,26 @@ pub fn status(py: Python<'_>, service: String, timeout_s: f64) -> PyResult<Bound
     })?;
     let s = read_status(&service, timeout).map_err(|e| client_error(py, e))?;
     from_json_text(py, &status_to_json(&s).to_string())
+}
+
+/// Asks the daemon serving `service` to load its weights file again (as SIGHUP and
+/// `lanecast reload` do) and returns the model version that now serves, in hex as `status`
+/// gives it. Raises `ReloadError` with the daemon's reason when the new weights failed
+/// validation (the old model keeps serving), `NoDaemonError` / `DaemonTimeoutError` as
+/// `status` does.
+#[pyfunction]
+#[pyo3(signature = (service=lanecast_schema::DEFAULT_SERVICE.to_string(), timeout_s=30.0))]
+pub fn reload(py: Python<'_>, service: String, timeout_s: f64) -> PyResult<String> {
+    let timeout = Duration::try_from_secs_f64(timeout_s).map_err(|_| {
+        group_error(py, format!("timeout_s = {timeout_s}: give a positive number of seconds"))
+    })?;
+    match py.detach(|| request_reload(&service, None, timeout)) {
+        Ok(ReloadOutcome::Swapped { model_version }) => Ok(format!("{model_version:016x}")),
+        Ok(ReloadOutcome::Failed { reason }) => Err(crate::raise(
+            py,
+            "ReloadError",
+            format!("reload failed, the old model keeps serving: {reason}"),
+        )),
+        Err(e) => Err(client_error(py, e)),
+    }
 }

@@ -11,7 +11,7 @@ use pyo3::types::PyAny;
 use lanecast_client::ClientError;
 
 /// The exception class of `lanecast.errors` named `name`, raised with `message`.
-fn raise(py: Python<'_>, name: &str, message: String) -> PyErr {
+pub(crate) fn raise(py: Python<'_>, name: &str, message: String) -> PyErr {
     let made = py.import("lanecast.errors").and_then(|m| m.getattr(name)).and_then(|c| c.call1((message,)));
     match made {
         Ok(exception) => PyErr::from_value(exception),
@@ -66,6 +66,7 @@ fn _lanecast(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<client::Client>()?;
     m.add_class::<client::Predictions>()?;
     m.add_function(wrap_pyfunction!(client::status, m)?)?;
+    m.add_function(wrap_pyfunction!(client::reload, m)?)?;
     m.add("PROTOCOL_VERSION", lanecast_schema::PROTOCOL_VERSION)?;
     m.add("DEFAULT_SERVICE", lanecast_schema::DEFAULT_SERVICE)?;
     m.add("SLOT_NAMES", lanecast_vocab::slot::NAMES.to_vec())?;

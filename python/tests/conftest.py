@@ -25,11 +25,11 @@ def lanecastd_path() -> pathlib.Path:
 
 
 class Daemon:
-    def __init__(self, service: str):
+    def __init__(self, service: str, *extra: str):
         self.service = service
         env = dict(os.environ, RUST_LOG="warn")
         self.process = subprocess.Popen(
-            [str(lanecastd_path()), "--service", service, "--wait", "block"], env=env
+            [str(lanecastd_path()), "--service", service, "--wait", "block", *extra], env=env
         )
         deadline = time.monotonic() + 60
         while True:

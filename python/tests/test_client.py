@@ -3,6 +3,7 @@
 import copy
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -160,6 +161,24 @@ def test_a_stopped_daemon_is_not_answering_not_unserved():
     d.stop()
     probe = cli("probe", "--service", d.service, "--timeout-ms", "500")
     assert probe.returncode == 3, probe.stdout + probe.stderr
+
+
+def test_reload_swaps_good_weights_and_reports_bad_ones(example_group, tmp_path):
+    weights = tmp_path / "w.safetensors"
+    shutil.copy(ROOT / "weights" / "default.safetensors", weights)
+    d = Daemon(unique_service("reload"), "--weights", str(weights))
+    try:
+        before = lanecast.status(d.service)["model_version"]
+        assert lanecast.reload(d.service) == before  # the same file: the same version
+        weights.write_bytes(b"not a safetensors file")
+        with pytest.raises(lanecast.ReloadError, match="the old model keeps serving"):
+            lanecast.reload(d.service)
+        s = lanecast.status(d.service)
+        assert (s["reloads"], s["reload_failures"], s["model_version"]) == (1, 1, before)
+        p = lanecast.Client(d.service).predict(example_group)
+        assert p.ok.all() and p.model_version[0] == int(before, 16)
+    finally:
+        d.stop()
 
 
 def test_the_readme_example_plots_the_modes(daemon, tmp_path):
