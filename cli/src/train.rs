@@ -75,9 +75,8 @@ pub struct ScheduleArgs {
     /// Weights of the lateral classes keep,left,right in the intention cross-entropy, e.g.
     /// 1,8,8 when lane changes are rare; the saved weights have them taken back out of the
     /// classifier (logit adjustment), so its probabilities keep the data's prior.
-    #[arg(long, value_delimiter = ',', num_args = 3, value_parser = positive_weight,
-          default_values_t = [1.0f32, 1.0, 1.0])]
-    pub lateral_weights: Vec<f32>,
+    #[arg(long, value_name = "K,L,R", value_parser = lateral_weights, default_value = "1,1,1")]
+    pub lateral_weights: [f32; 3],
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Use at most this many training samples (the first ones after a seeded shuffle).
@@ -88,10 +87,11 @@ pub struct ScheduleArgs {
     pub samples_per_epoch: Option<usize>,
 }
 
-fn positive_weight(text: &str) -> Result<f32, String> {
-    match text.trim().parse::<f32>() {
-        Ok(w) if w.is_finite() && w > 0.0 => Ok(w),
-        _ => Err(format!("{text:?} is not a positive number")),
+fn lateral_weights(text: &str) -> Result<[f32; 3], String> {
+    let w: Vec<f32> = text.split(',').filter_map(|v| v.trim().parse().ok()).collect();
+    match w[..] {
+        [k, l, r] if w.iter().all(|w| w.is_finite() && *w > 0.0) => Ok([k, l, r]),
+        _ => Err(format!("{text:?}: give three positive numbers keep,left,right, e.g. 1,8,8")),
     }
 }
 
@@ -250,10 +250,7 @@ pub fn options(
             mse_warmup_epochs: s.mse_epochs,
             horizon_smoothness: s.horizon_smoothness,
             alpha: s.intention_weight,
-            lateral_weights: match s.lateral_weights.as_slice() {
-                &[keep, left, right] => [keep, left, right],
-                _ => LossConfig::default().lateral_weights, // clap takes exactly three
-            },
+            lateral_weights: s.lateral_weights,
             ..LossConfig::default()
         },
         seed: s.seed,
