@@ -50,6 +50,11 @@ pub struct Args {
     /// Requests each client may have in flight.
     #[arg(long, default_value_t = 4)]
     max_in_flight: usize,
+    /// Rounds of a full window (max-in-flight requests at once from every client) before the
+    /// measured load, not counted: the daemon's deepest queue touches its memory once, so the
+    /// RSS drift shows growth, not the first touch of preallocated shared memory.
+    #[arg(long, default_value_t = LoadConfig::default().warmup_rounds)]
+    warmup_rounds: usize,
     /// CPUs to pin the client threads to (round robin), e.g. 0,1.
     #[arg(long, value_delimiter = ',')]
     cpus: Vec<usize>,
@@ -102,16 +107,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         interval: Duration::from_secs(args.interval_s.max(1)),
         cpus: args.cpus.clone(),
         first_stream: 0,
+        warmup_rounds: args.warmup_rounds,
     };
     println!(
-        "soak: {} clients x {} Hz x {} groups for {} min against lanecastd pid {} on '{}' ({} groups/s offered)",
+        "soak: {} clients x {} Hz x {} groups for {} min against lanecastd pid {} on '{}' ({} groups/s offered; \
+         {} warm-up rounds of {} requests per client first)",
         args.clients,
         args.rate,
         args.groups,
         args.minutes,
         status.pid,
         args.service,
-        args.clients as f64 * args.rate * args.groups as f64
+        args.clients as f64 * args.rate * args.groups as f64,
+        args.warmup_rounds,
+        args.max_in_flight
     );
     println!("{}", Row::HEADER);
     let _ = SignalHandler::last_signal(); // Ctrl-C now stops the load instead of the process

@@ -38,6 +38,11 @@ pub struct LoadConfig {
     pub cpus: Vec<usize>,
     /// The first client id; stream ids are `first_stream + client index`.
     pub first_stream: u64,
+    /// Before the measured load, every client sends this many rounds of `max_in_flight`
+    /// requests at once and waits for their answers (not counted): the daemon reaches the
+    /// deepest queue this load can give it, so the memory that depth touches once (response
+    /// chunks, queue slots) is in place before the RSS drift is measured.
+    pub warmup_rounds: usize,
 }
 
 impl Default for LoadConfig {
@@ -53,6 +58,7 @@ impl Default for LoadConfig {
             interval: Duration::from_secs(60),
             cpus: Vec::new(),
             first_stream: 0,
+            warmup_rounds: 3,
         }
     }
 }
@@ -102,15 +108,32 @@ pub fn run_until(
 ) -> Report {
     let tally = Arc::new(Mutex::new(Tally::default()));
     let stopping = Arc::new(AtomicBool::new(false));
-    let start = Instant::now() + Duration::from_millis(200);
-    let end = start + config.duration;
     let first = daemon_pid.and_then(probe::sample);
+    let (go, start_rx) = std::sync::mpsc::channel::<Instant>();
+    let ready = Arc::new(std::sync::Barrier::new(config.clients + 1));
+    let starts = Arc::new(Mutex::new(start_rx));
     let threads: Vec<_> = (0..config.clients)
         .map(|k| {
             let (config, tally, stopping) = (config.clone(), tally.clone(), stopping.clone());
-            std::thread::spawn(move || client_loop(k, &config, start, end, &stopping, &tally))
+            let (ready, starts) = (ready.clone(), starts.clone());
+            std::thread::spawn(move || {
+                let mut client = ClientLoop::new(k, &config);
+                client.warm_up();
+                ready.wait();
+                let start = starts
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .recv()
+                    .unwrap_or_else(|_| Instant::now());
+                client.run(start, start + config.duration, &stopping, &tally)
+            })
         })
         .collect();
+    ready.wait();
+    let start = Instant::now() + Duration::from_millis(200);
+    for _ in 0..config.clients {
+        let _ = go.send(start);
+    }
     let mut rows = Vec::new();
     let mut total = Tally::default();
     let mut next = start + config.interval;
@@ -159,106 +182,176 @@ struct InFlight {
     request: u64,
 }
 
-/// One open-loop client; returns the number of crossed answers it saw.
-fn client_loop(
-    k: usize,
-    config: &LoadConfig,
-    start: Instant,
-    end: Instant,
-    stopping: &AtomicBool,
-    tally: &Mutex<Tally>,
-) -> u64 {
-    if let Some(&cpu) = config.cpus.get(k % config.cpus.len().max(1)) {
-        pin_to(cpu);
+/// One open-loop client: its connection, its groups and what it has in flight.
+struct ClientLoop<'a> {
+    config: &'a LoadConfig,
+    stream: u64,
+    client_config: ClientConfig,
+    client: Option<Client>,
+    groups: Vec<VehicleGroup>,
+    in_flight: VecDeque<InFlight>,
+    request: u64,
+}
+
+impl<'a> ClientLoop<'a> {
+    fn new(k: usize, config: &'a LoadConfig) -> Self {
+        if let Some(&cpu) = config.cpus.get(k % config.cpus.len().max(1)) {
+            pin_to(cpu);
+        }
+        let stream = config.first_stream + k as u64;
+        Self {
+            config,
+            stream,
+            client_config: config
+                .client
+                .clone()
+                .max_groups_per_request(config.groups)
+                .max_in_flight(config.max_in_flight),
+            client: None,
+            groups: (0..config.groups)
+                .map(|i| groups::highway_group(stream * 1000 + i as u64, stream, 0))
+                .collect(),
+            in_flight: VecDeque::new(),
+            request: 0,
+        }
     }
-    let stream = config.first_stream + k as u64;
-    let client_config =
-        config.client.clone().max_groups_per_request(config.groups).max_in_flight(config.max_in_flight);
-    let mut client: Option<Client> = None;
-    let mut groups: Vec<VehicleGroup> =
-        (0..config.groups).map(|i| groups::highway_group(stream * 1000 + i as u64, stream, 0)).collect();
-    let period = Duration::from_secs_f64(1.0 / config.rate_hz);
-    // Clients start spread over one period.
-    let mut next = start + period.mul_f64(k as f64 / config.clients.max(1) as f64);
-    let mut in_flight: VecDeque<InFlight> = VecDeque::new();
-    let mut request = 0u64;
-    let mut crossed = 0;
-    let lock = || tally.lock().unwrap_or_else(|e| e.into_inner());
-    let mut end = end;
-    loop {
-        let now = Instant::now();
-        if stopping.load(Ordering::Relaxed) {
-            end = end.min(now);
+
+    /// The next request: numbers its groups' sequences and submits them (connecting first).
+    fn submit(&mut self) -> Result<(), ClientError> {
+        self.request += 1;
+        for (i, g) in self.groups.iter_mut().enumerate() {
+            g.sequence = self.request << 8 | i as u64;
         }
-        if now >= end && in_flight.is_empty() {
-            return crossed;
-        }
-        if now < end && now >= next {
-            next += period;
-            request += 1;
-            for (i, g) in groups.iter_mut().enumerate() {
-                g.sequence = request << 8 | i as u64;
+        let sent = Instant::now();
+        let ticket = match self.client.as_mut() {
+            Some(c) => c.submit(&self.groups)?,
+            None => {
+                let c = self.client.insert(Client::connect(self.client_config.clone())?);
+                c.submit(&self.groups)?
             }
-            let sent = Instant::now();
-            let result = match client.as_mut() {
-                Some(c) => c.submit(&groups),
-                None => Client::connect(client_config.clone()).and_then(|c| client.insert(c).submit(&groups)),
-            };
-            let mut t = lock();
-            t.sent += 1;
-            match result {
-                Ok(ticket) => in_flight.push_back(InFlight { ticket, sent, request }),
-                Err(e) => t.fail(&e),
+        };
+        self.in_flight.push_back(InFlight { ticket, sent, request: self.request });
+        Ok(())
+    }
+
+    /// [`LoadConfig::warmup_rounds`] rounds of a full window of requests; nothing is counted.
+    fn warm_up(&mut self) {
+        for _ in 0..self.config.warmup_rounds {
+            for _ in 0..self.config.max_in_flight {
+                if self.submit().is_err() {
+                    break;
+                }
+            }
+            let until = Instant::now() + self.config.timeout;
+            while !self.in_flight.is_empty() && Instant::now() < until {
+                self.poll_all(None);
+                if let Some(c) = self.client.as_mut() {
+                    let _ = c.wait_any(Duration::from_millis(5));
+                }
+            }
+            self.cancel_all();
+        }
+    }
+
+    fn cancel_all(&mut self) {
+        for f in self.in_flight.drain(..) {
+            if let Some(c) = self.client.as_mut() {
+                c.cancel(f.ticket);
             }
         }
+    }
+
+    /// Polls every request in flight; with a tally, counts answers and failures in it.
+    /// Returns the number of crossed answers seen.
+    fn poll_all(&mut self, tally: Option<&Mutex<Tally>>) -> u64 {
+        let lock = || tally.map(|t| t.lock().unwrap_or_else(|e| e.into_inner()));
+        let (stream, groups, timeout) = (self.stream, self.config.groups, self.config.timeout);
+        let mut crossed = 0;
         let mut i = 0;
-        while i < in_flight.len() {
-            let f = &in_flight[i];
-            let polled = match client.as_mut() {
+        while i < self.in_flight.len() {
+            let f = &self.in_flight[i];
+            let polled = match self.client.as_mut() {
                 Some(c) => c.poll(f.ticket),
                 None => Err(ClientError::NoDaemon { service: String::new(), reason: Unserved::NoServer }),
             };
             match polled {
-                Ok(None) if f.sent.elapsed() < config.timeout => i += 1,
+                Ok(None) if f.sent.elapsed() < timeout => i += 1,
                 Ok(None) => {
-                    if let Some(c) = client.as_mut() {
+                    if let Some(c) = self.client.as_mut() {
                         c.cancel(f.ticket);
                     }
-                    lock().failures.timeout += 1;
-                    in_flight.remove(i);
+                    if let Some(mut t) = lock() {
+                        t.failures.timeout += 1;
+                    }
+                    self.in_flight.remove(i);
                 }
                 Ok(Some(view)) => {
                     let latency = f.sent.elapsed();
-                    let mut t = lock();
-                    t.answered += 1;
-                    t.latencies_ns.push(latency.as_nanos() as u64);
-                    let mut ok = view.len() == config.groups;
+                    let mut statuses = [0u64; 6];
+                    let mut ok = view.len() == groups;
                     for (g, p) in view.iter().enumerate() {
                         ok &= p.stream_id == stream && p.sequence == f.request << 8 | g as u64;
-                        let s = p.status().unwrap_or(Status::Internal) as usize;
-                        t.groups_by_status[s] += 1;
+                        statuses[p.status().unwrap_or(Status::Internal) as usize] += 1;
                         // An ok answer must be finite: counted as crossed (a wrong answer) if not.
                         ok &= p.status() != Some(Status::Ok) || p.is_finite();
                     }
-                    if !ok {
-                        crossed += 1;
-                        t.failures.crossed += 1;
+                    crossed += u64::from(!ok);
+                    if let Some(mut t) = lock() {
+                        t.answered += 1;
+                        t.latencies_ns.push(latency.as_nanos() as u64);
+                        for (a, b) in t.groups_by_status.iter_mut().zip(statuses) {
+                            *a += b;
+                        }
+                        t.failures.crossed += u64::from(!ok);
                     }
-                    in_flight.remove(i);
+                    self.in_flight.remove(i);
                 }
                 Err(e) => {
-                    lock().fail(&e);
-                    in_flight.remove(i);
+                    if let Some(mut t) = lock() {
+                        t.fail(&e);
+                    }
+                    self.in_flight.remove(i);
                 }
             }
         }
-        let until = if now < end { next } else { now + Duration::from_millis(5) };
-        let wait = until.saturating_duration_since(Instant::now());
-        match client.as_mut() {
-            Some(c) if !in_flight.is_empty() => {
-                let _ = c.wait_any(wait);
+        crossed
+    }
+
+    /// The measured load from `start` to `end` (earlier once `stopping`); returns the number of
+    /// crossed answers it saw.
+    fn run(mut self, start: Instant, end: Instant, stopping: &AtomicBool, tally: &Mutex<Tally>) -> u64 {
+        let period = Duration::from_secs_f64(1.0 / self.config.rate_hz);
+        // Clients start spread over one period.
+        let clients = self.config.clients.max(1) as f64;
+        let mut next = start + period.mul_f64((self.stream - self.config.first_stream) as f64 / clients);
+        let mut crossed = 0;
+        let mut end = end;
+        loop {
+            let now = Instant::now();
+            if stopping.load(Ordering::Relaxed) {
+                end = end.min(now);
             }
-            _ => std::thread::sleep(wait.min(Duration::from_millis(10))),
+            if now >= end && self.in_flight.is_empty() {
+                return crossed;
+            }
+            if now < end && now >= next {
+                next += period;
+                let result = self.submit();
+                let mut t = tally.lock().unwrap_or_else(|e| e.into_inner());
+                t.sent += 1;
+                if let Err(e) = result {
+                    t.fail(&e);
+                }
+            }
+            crossed += self.poll_all(Some(tally));
+            let until = if now < end { next } else { now + Duration::from_millis(5) };
+            let wait = until.saturating_duration_since(Instant::now());
+            match self.client.as_mut() {
+                Some(c) if !self.in_flight.is_empty() => {
+                    let _ = c.wait_any(wait);
+                }
+                _ => std::thread::sleep(wait.min(Duration::from_millis(10))),
+            }
         }
     }
 }

@@ -147,6 +147,7 @@ pub struct Settings {
     pub timeout_ms: f64,
     pub max_in_flight: usize,
     pub cpus: Vec<usize>,
+    pub warmup_rounds: usize,
 }
 
 /// A whole run.
@@ -159,8 +160,8 @@ pub struct Report {
     pub lost: u64,
     /// The daemon before the load started.
     pub daemon_before: Option<Sample>,
-    /// RSS growth from the end of the first row (warm-up) to the end of the last row under load,
-    /// in kB.
+    /// RSS growth from the end of the first row to the end of the last row under load, in kB
+    /// (the first row starts after [`LoadConfig::warmup_rounds`]).
     pub rss_drift_after_warmup_kb: Option<i64>,
     /// The same for the anonymous part of the RSS (heap and stacks): growth there is the
     /// daemon's own memory; the rest of the RSS is mapped files and the first touch of
@@ -199,6 +200,7 @@ impl Report {
                 timeout_ms: config.timeout.as_secs_f64() * 1e3,
                 max_in_flight: config.max_in_flight,
                 cpus: config.cpus.clone(),
+                warmup_rounds: config.warmup_rounds,
             },
             lost: total.failed.total(),
             peak_rss_kb: rows.iter().filter_map(|r| r.daemon.map(|d| d.rss_kb)).max(),

@@ -4,7 +4,8 @@
 //! load, 4 clients x 10 Hz x 32 groups for 60 min; `LANECAST_SOAK_SECS`, `LANECAST_SOAK_GROUPS`
 //! override either. Asserts: every request answered with its own groups (none lost, none
 //! crossed, no non-finite `ok`), the daemon's shared-memory files and fds back to their start
-//! counts once the clients left, and its RSS within the 64 MB budget.
+//! counts once the clients left, its RSS within the 64 MB budget and, after the warm-up rounds,
+//! growing by less than 1 MB.
 #![allow(clippy::unwrap_used)]
 
 use std::time::Duration;
@@ -51,4 +52,8 @@ fn open_loop_clients_lose_nothing() {
     );
     assert!(after.fds <= before.fds, "fds {} -> {}", before.fds, after.fds);
     assert!(report.peak_rss_kb.unwrap() <= 64 * 1024, "peak RSS {:?} kB", report.peak_rss_kb);
+    // After the warm-up rounds (every client's whole window at once) the daemon has touched the
+    // memory its deepest queue needs; what it gains after that is growth.
+    let drift = report.rss_drift_after_warmup_kb.unwrap();
+    assert!(drift < 1024, "RSS grew {drift} kB after the warm-up");
 }
