@@ -19,7 +19,7 @@ use serde::Deserialize;
 /// max_groups_per_request = 64
 /// max_queue_groups = 512    # groups waiting for compute; beyond, `overloaded`
 /// max_queue_delay_ms = 100  # older groups get `deadline_exceeded`; 0 = no limit
-/// batch_slice_ms = 10       # with several clients, a batch computes in about this; 0 = off
+/// batch_slice_ms = 2        # with several clients, a batch computes in about this; 0 = off
 /// compute_threads = 1       # 1, or 2: a compute worker takes half of every batch
 /// pin_cpu = 0               # optional: pin the serving thread to this CPU
 /// worker_cpu = 1            # optional: pin the compute worker (compute_threads = 2)
@@ -76,7 +76,7 @@ impl Default for DaemonConfig {
             max_groups_per_request: 64,
             max_queue_groups: 512,
             max_queue_delay_ms: 100,
-            batch_slice_ms: 10,
+            batch_slice_ms: 2,
             compute_threads: 1,
             iceoryx2_config: None,
             pin_cpu: None,
