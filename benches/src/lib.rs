@@ -71,12 +71,9 @@ pub fn truths(cfg: &GimtpConfig, n: usize) -> Vec<GroupTruth> {
     (0..n).map(|k| truth(cfg, k)).collect()
 }
 
-/// A preset by name: the shipped-size `small` or the paper's Table I sizes.
+/// A preset by name (`small`, `mid`, `paper`); anything else is the shipped-size `small`.
 pub fn preset(name: &str) -> GimtpConfig {
-    match name {
-        "paper" => GimtpConfig::paper(),
-        _ => GimtpConfig::small(),
-    }
+    GimtpConfig::preset(name).unwrap_or_else(GimtpConfig::small)
 }
 
 /// A model of `cfg` with seeded weights and feature statistics of the bench scenes (the ONNX

@@ -34,7 +34,7 @@ pub struct Args {
 /// Which network to train.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModelArgs {
-    /// Size preset: `small` (two cores) or `paper` (Table I).
+    /// Size preset: `small` (two cores), `mid` or `paper` (Table I).
     #[arg(long, default_value = "small")]
     pub preset: String,
     /// Ablation of Table III: `plain-gcn`, `no-future-encoder` or `no-feature-fusion`.
@@ -97,11 +97,8 @@ fn lateral_weights(text: &str) -> Result<[f32; 3], String> {
 
 impl ModelArgs {
     pub fn config(&self) -> anyhow::Result<GimtpConfig> {
-        let mut cfg = match self.preset.as_str() {
-            "small" => GimtpConfig::small(),
-            "paper" => GimtpConfig::paper(),
-            other => anyhow::bail!("unknown preset {other:?}: use small or paper"),
-        };
+        let mut cfg = GimtpConfig::preset(&self.preset)
+            .with_context(|| format!("unknown preset {:?}: use small, mid or paper", self.preset))?;
         match self.ablation.as_deref() {
             None => {}
             Some("plain-gcn") => cfg.plain_gcn = true,

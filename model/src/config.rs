@@ -110,6 +110,32 @@ impl GimtpConfig {
         }
     }
 
+    /// A mid-size preset between the two: DGCN 64, MLPs 128, GRU 128, MLP_D 128 (about four
+    /// times the small preset's compute).
+    pub fn mid() -> Self {
+        Self {
+            dgcn_hidden: 64,
+            mlp_v: 128,
+            mlp_o: 128,
+            lat_mlp: 128,
+            lon_mlp: 128,
+            gru_hidden: 128,
+            mlp_d1: 128,
+            mlp_d2: 128,
+            ..Self::paper()
+        }
+    }
+
+    /// The preset called `name`: `small`, `mid` or `paper`.
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "small" => Some(Self::small()),
+            "mid" => Some(Self::mid()),
+            "paper" => Some(Self::paper()),
+            _ => None,
+        }
+    }
+
     /// Number of adjacency supports per step: 2K for the DGCN, 1 for the plain GCN.
     pub fn n_supports(&self) -> usize {
         if self.plain_gcn {
