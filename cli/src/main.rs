@@ -59,8 +59,26 @@ enum Command {
     TrafficStats(traffic_stats::Args),
 }
 
-fn main() -> anyhow::Result<()> {
-    match Cli::parse().command {
+/// Errors are printed as anyhow prints them, less the backtrace that `RUST_BACKTRACE=1` would add
+/// to every ordinary failure (a bad file, an interrupted run): those are for the user, not a bug.
+fn main() -> std::process::ExitCode {
+    let Err(e) = run(Cli::parse().command) else { return std::process::ExitCode::SUCCESS };
+    eprintln!("Error: {e}");
+    let causes: Vec<_> = e.chain().skip(1).collect();
+    if !causes.is_empty() {
+        eprintln!("\nCaused by:");
+    }
+    for (i, cause) in causes.iter().enumerate() {
+        match causes.len() {
+            1 => eprintln!("    {cause}"),
+            _ => eprintln!("    {i}: {cause}"),
+        }
+    }
+    std::process::ExitCode::FAILURE
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Preprocess(args) => preprocess::run(&args),
         Command::Predict(args) => predict::run(&args),
