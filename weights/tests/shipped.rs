@@ -1,6 +1,6 @@
 //! The shipped weights on a recording simulated with a seed never used for training
-//! (training used seed 1, see MODEL_CARD.md): they must beat constant velocity at 5 s and
-//! the always-keep-lane intention baseline (the second is open: issue 9).
+//! (training used seeds 2000-2029, see MODEL_CARD.md): they must beat constant velocity at 5 s
+//! and the always-keep-lane intention baseline.
 
 use lanecast_data::sim::{simulate, SimConfig};
 use lanecast_data::{extract_samples, highd, SampleConfig};
@@ -28,11 +28,7 @@ fn unseen_samples() -> Vec<lanecast_data::Sample> {
     samples
 }
 
-/// Fails since the readers estimate velocities from positions (issue 9): the shipped weights
-/// were trained on exact velocities and their lateral intention (0.90) falls below always
-/// keep-lane (0.93). Runs with `--ignored` until weights retrained on the profile corpus pass.
 #[test]
-#[ignore = "open: issue 9, the shipped weights predate the velocity estimator"]
 fn shipped_weights_beat_keep_lane_on_unseen_traffic() {
     let samples = unseen_samples();
     let model = lanecast_weights::default_model().expect("shipped weights load");
