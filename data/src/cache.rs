@@ -21,7 +21,9 @@ use crate::N_NODES;
 
 pub const MAGIC: [u8; 8] = *b"LNCSAMPL";
 pub const VERSION: u32 = 2;
-const HEADER_LEN: u64 = 48;
+pub(crate) const HEADER_LEN: u64 = 48;
+/// Where the split byte sits in a record: after recording u32, target u32 and frame i64.
+const SPLIT_OFFSET: usize = 16;
 
 /// The versioned header of a cache file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -212,14 +214,7 @@ impl SampleCacheReader {
     /// Opens a cache after checking its length against the header and its checksum (one
     /// sequential read of the file): a corrupted or truncated cache is an error here.
     pub fn open(path: &Path) -> Result<Self, DataError> {
-        let file = File::open(path).map_err(|e| DataError::io(path, e))?;
-        let mut input = BufReader::with_capacity(1 << 20, file);
-        let mut raw = [0u8; HEADER_LEN as usize];
-        input
-            .read_exact(&mut raw)
-            .map_err(|_| DataError::format(path, "too short for a lanecast sample cache"))?;
-        let header = decode_header(path, &raw)?;
-        verify(path, &mut input, &header)?;
+        let (mut input, header) = open_verified(path)?;
         input.seek(SeekFrom::Start(HEADER_LEN)).map_err(|e| DataError::io(path, e))?;
         Ok(Self { path: path.to_path_buf(), input, header, read: 0, buf: vec![0; header.record_len()] })
     }
@@ -266,6 +261,20 @@ impl SampleCache {
         let samples = reader.collect::<Result<Vec<_>, _>>()?;
         Ok(Self { header, samples })
     }
+}
+
+/// Opens a cache and checks its header, its length and its checksum; the reader is left at
+/// the end of the file. Shared by [`SampleCacheReader`] and [`crate::mapped::MappedCache`].
+pub(crate) fn open_verified(path: &Path) -> Result<(BufReader<File>, CacheHeader), DataError> {
+    let file = File::open(path).map_err(|e| DataError::io(path, e))?;
+    let mut input = BufReader::with_capacity(1 << 20, file);
+    let mut raw = [0u8; HEADER_LEN as usize];
+    input
+        .read_exact(&mut raw)
+        .map_err(|_| DataError::format(path, "too short for a lanecast sample cache"))?;
+    let header = decode_header(path, &raw)?;
+    verify(path, &mut input, &header)?;
+    Ok((input, header))
 }
 
 /// Length and checksum of the records after the header.
@@ -325,7 +334,12 @@ fn decode_header(path: &Path, raw: &[u8]) -> Result<CacheHeader, DataError> {
     }
 }
 
-fn decode_sample(h: &CacheHeader, raw: &[u8]) -> Option<Sample> {
+/// The split of a record, read without decoding the rest of it.
+pub(crate) fn decode_split(raw: &[u8]) -> Option<Split> {
+    raw.get(SPLIT_OFFSET).copied().and_then(Split::from_index)
+}
+
+pub(crate) fn decode_sample(h: &CacheHeader, raw: &[u8]) -> Option<Sample> {
     let mut c = Cursor(raw);
     let recording = c.u32()?;
     let target = c.u32()?;

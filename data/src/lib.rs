@@ -1,6 +1,6 @@
 //! lanecast-data: the highway simulator, the highD and NGSIM readers, vehicle-group
 //! samples (CS-LSTM protocol) with per-step intention labels, the train/val/test split
-//! and the binary sample cache.
+//! and the binary sample cache (read whole, streamed or memory-mapped).
 //!
 //! Every crate of lanecast shares the conventions of ARCHITECTURE.md: positions in metres
 //! in the target-at-T frame (x driving direction, y positive to the left), node order,
@@ -11,6 +11,7 @@ mod csvutil;
 pub mod error;
 pub mod highd;
 pub mod labels;
+pub mod mapped;
 pub mod ngsim;
 pub mod preprocess;
 pub mod samples;
@@ -23,6 +24,7 @@ pub use cache::{CacheHeader, CacheWriter, SampleCache, SampleCacheReader};
 pub use error::DataError;
 pub use labels::{LabelConfig, Lateral, Longitudinal};
 pub use lanecast_vocab::{self as vocab, slot, N_NODES};
+pub use mapped::MappedCache;
 pub use samples::{extract_samples, for_each_sample, Sample, SampleConfig, FEATURES};
 pub use split::Split;
 pub use track::{Recording, Track, TrackPoint, VehicleClass};

@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use lanecast_data::preprocess::{preprocess, Options, Source};
 use lanecast_data::sim::{simulate, Sensor, SimConfig};
-use lanecast_data::{DataError, SampleCache, SampleConfig};
+use lanecast_data::{DataError, MappedCache, SampleCache, SampleConfig};
 
 /// A short simulated recording with samples (the drone sensor, so it is cheap to read).
 fn recording() -> &'static PathBuf {
@@ -77,15 +77,33 @@ fn corrupted_or_truncated_cache_is_refused() {
     std::fs::write(&out, &flipped).expect("write");
     let err = SampleCache::read(&out).expect_err("flipped bit");
     assert!(err.to_string().contains("checksum mismatch"), "{err}");
+    let err = MappedCache::open(&out).expect_err("flipped bit");
+    assert!(err.to_string().contains("checksum mismatch"), "{err}");
 
     std::fs::write(&out, &good[..good.len() - 7]).expect("write");
     let err = SampleCache::read(&out).expect_err("truncated");
+    assert!(err.to_string().contains("truncated"), "{err}");
+    let err = MappedCache::open(&out).expect_err("truncated");
     assert!(err.to_string().contains("truncated"), "{err}");
 
     let mut header = good.clone();
     header[40] ^= 0x01; // the stored checksum itself
     std::fs::write(&out, &header).expect("write");
     assert!(SampleCache::read(&out).is_err());
+    assert!(MappedCache::open(&out).is_err());
+}
+
+#[test]
+fn a_mapping_keeps_the_cache_it_opened_when_preprocess_replaces_it() {
+    let dir = common::temp_dir("pre-replace");
+    let out = dir.join("c.bin");
+    run(recording(), &out, &Options::default()).expect("preprocess");
+    let mapped = MappedCache::open(&out).expect("open");
+    let last = mapped.len() - 1;
+    let before = mapped.get(last).expect("last record");
+    let shorter = run(recording(), &out, &Options { keep: 0.5, ..Options::default() }).expect("rewrite");
+    assert!((shorter as usize) < mapped.len(), "the new cache is shorter");
+    assert_eq!(mapped.get(last).expect("last record again"), before, "the old inode, still whole");
 }
 
 #[test]

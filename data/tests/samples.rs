@@ -4,8 +4,8 @@ mod common;
 
 use lanecast_data::samples::feature;
 use lanecast_data::{
-    extract_samples, DataError, Lateral, Recording, Sample, SampleCache, SampleConfig, Track, TrackPoint,
-    VehicleClass,
+    extract_samples, DataError, Lateral, MappedCache, Recording, Sample, SampleCache, SampleConfig, Split,
+    Track, TrackPoint, VehicleClass,
 };
 
 const DT: f32 = 0.2;
@@ -113,4 +113,55 @@ fn cache_round_trip() {
     std::fs::write(&path, b"not a cache at all, clearly not one").expect("write");
     let err = SampleCache::read(&path).expect_err("bad magic");
     assert!(matches!(err, DataError::Format { .. }), "{err}");
+    let err = MappedCache::open(&path).expect_err("bad magic");
+    assert!(matches!(err, DataError::Format { .. }), "{err}");
+}
+
+#[test]
+fn mapped_cache_gives_the_records_one_by_one() {
+    let cfg = SampleConfig::default();
+    let samples = extract_samples(&scene(), &cfg);
+    let path = common::temp_dir("mapped").join("samples.bin");
+    let mut w = lanecast_data::CacheWriter::create(&path, &cfg).expect("create");
+    samples.iter().for_each(|s| w.push(s).expect("push"));
+    let header = w.finish().expect("finish");
+
+    let mapped = MappedCache::open(&path).expect("open");
+    assert_eq!((mapped.len(), mapped.header()), (samples.len(), header));
+    for (i, s) in samples.iter().enumerate() {
+        assert_eq!(&mapped.get(i).expect("get"), s);
+        assert_eq!(mapped.split(i).expect("split"), s.split);
+    }
+    for split in Split::ALL {
+        let want: Vec<usize> = (0..samples.len()).filter(|&i| samples[i].split == split).collect();
+        assert_eq!(mapped.indices(split).expect("indices"), want);
+    }
+    let err = mapped.get(samples.len()).expect_err("past the end");
+    assert!(err.to_string().contains(&format!("no record {}", samples.len())), "{err}");
+}
+
+#[test]
+fn mapped_cache_names_the_file_and_the_bad_record() {
+    let cfg = SampleConfig::default();
+    let samples = extract_samples(&scene(), &cfg);
+    let path = common::temp_dir("mapped-bad").join("samples.bin");
+    let mut w = lanecast_data::CacheWriter::create(&path, &cfg).expect("create");
+    let mut records = Vec::new();
+    samples.iter().take(3).for_each(|s| lanecast_data::cache::encode_record(s, &mut records));
+    let len = records.len() / 3;
+    *records.last_mut().expect("records") = 9; // record 2: a longitudinal class that does not exist
+    records[len + 16] = 7; // record 1: a split that does not exist
+    w.push_encoded(&records).expect("push");
+    w.finish().expect("finish");
+
+    let mapped = MappedCache::open(&path).expect("the checksum matches: the records are what was written");
+    assert!(mapped.get(0).is_ok());
+    for (i, err) in [(1, mapped.split(1).expect_err("split")), (2, mapped.get(2).expect_err("get"))] {
+        let text = err.to_string();
+        assert!(
+            text.contains(&path.display().to_string()) && text.contains(&format!("bad record {i}")),
+            "{text}"
+        );
+    }
+    assert!(mapped.indices(Split::Train).is_err());
 }
