@@ -34,7 +34,7 @@ pub use graph::NodeState;
 pub use loss::LossConfig;
 pub use model::{ForwardMode, ForwardOutput, Gimtp};
 pub use predictor::Predictor;
-pub use stats::FeatureStats;
+pub use stats::{FeatureStats, FeatureSums};
 
 /// Makes candle's CPU matmuls single-threaded for this process by setting `RAYON_NUM_THREADS=1`,
 /// which `candle_core::utils::get_num_threads` reads on every matmul. Call it at start-up,

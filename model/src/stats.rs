@@ -41,24 +41,43 @@ impl FeatureStats {
 
     /// Mean and std of x, y, vx, vy over every present node-step of `groups`.
     pub fn from_groups(groups: &[GroupInput]) -> Self {
-        let mut stats = Self::default();
-        let mut sum = [0f64; CONTINUOUS_FEATURES];
-        let mut sq = [0f64; CONTINUOUS_FEATURES];
-        let mut n = 0f64;
-        for node in groups.iter().flat_map(|g| g.history.iter().flatten()).filter(|n| n.present) {
+        let mut sums = FeatureSums::default();
+        groups.iter().for_each(|g| sums.add(g));
+        sums.stats()
+    }
+}
+
+/// The running sums behind [`FeatureStats::from_groups`], one group at a time: for training
+/// sets that are never all in memory. Adding the same groups in the same order gives the same
+/// bits as `from_groups`.
+#[derive(Debug, Clone, Default)]
+pub struct FeatureSums {
+    sum: [f64; CONTINUOUS_FEATURES],
+    sq: [f64; CONTINUOUS_FEATURES],
+    n: f64,
+}
+
+impl FeatureSums {
+    pub fn add(&mut self, group: &GroupInput) {
+        for node in group.history.iter().flatten().filter(|n| n.present) {
             let f = node_features(node);
-            for k in 0..CONTINUOUS_FEATURES {
-                sum[k] += f64::from(f[k]);
-                sq[k] += f64::from(f[k]) * f64::from(f[k]);
+            for (k, v) in f.iter().take(CONTINUOUS_FEATURES).map(|&v| f64::from(v)).enumerate() {
+                self.sum[k] += v;
+                self.sq[k] += v * v;
             }
-            n += 1.0;
+            self.n += 1.0;
         }
-        if n < 2.0 {
+    }
+
+    /// The statistics of the groups added so far (the defaults below two present node-steps).
+    pub fn stats(&self) -> FeatureStats {
+        let mut stats = FeatureStats::default();
+        if self.n < 2.0 {
             return stats;
         }
         for k in 0..CONTINUOUS_FEATURES {
-            let mean = sum[k] / n;
-            let var = (sq[k] / n - mean * mean).max(0.0);
+            let mean = self.sum[k] / self.n;
+            let var = (self.sq[k] / self.n - mean * mean).max(0.0);
             stats.mean[k] = mean as f32;
             stats.std[k] = if var.sqrt() > 1e-3 { var.sqrt() as f32 } else { 1.0 };
         }
