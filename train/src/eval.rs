@@ -11,18 +11,27 @@ use lanecast_model::{ModelError, Predictor};
 
 use crate::convert::{to_input, to_truth};
 use crate::metrics::{Crossing, EvalReport, Evaluator};
+use crate::source::{fetch, SampleSource};
 
 /// Predicts every sample in batches of `batch_size` and scores it (no lane-change anticipation:
 /// bare samples do not say where their target crosses a lane).
-pub fn evaluate<P: Predictor + ?Sized>(
+///
+/// The samples stream from `samples` a batch at a time: training validates a split of a mapped
+/// cache this way after every epoch, and holding the decoded split instead would keep a tenth
+/// of the corpus in memory for the whole run to save one decode per sample and epoch, which
+/// is small next to the forward pass. A bad record is [`ModelError::Input`] naming it.
+pub fn evaluate<P: Predictor + ?Sized, S: SampleSource + ?Sized>(
     model: &P,
-    samples: &[Sample],
+    samples: &S,
     batch_size: usize,
 ) -> Result<EvalReport, ModelError> {
     let cfg = model.config();
     let mut evaluator = Evaluator::new(cfg.f_fut, cfg.dt);
-    for chunk in samples.chunks(batch_size.max(1)) {
-        score(model, chunk.iter().map(|s| (s, None)), &mut evaluator)?;
+    let batch = batch_size.max(1);
+    for start in (0..samples.len()).step_by(batch) {
+        let chunk = fetch(samples, start..(start + batch).min(samples.len()))
+            .map_err(|e| ModelError::Input(e.to_string()))?;
+        score(model, chunk.iter().map(|s| (s.as_ref(), None)), &mut evaluator)?;
     }
     Ok(evaluator.report(false))
 }

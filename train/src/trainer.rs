@@ -9,11 +9,12 @@ use std::time::Instant;
 
 use candle_core::backprop::GradStore;
 use candle_nn::VarMap;
-use lanecast_data::Sample;
+use lanecast_data::DataError;
 use lanecast_model::config::fnv1a64;
 use lanecast_model::loss::{loss_parts_weighted, training_loss, Stage};
 use lanecast_model::{
-    FeatureStats, ForwardMode, Gimtp, GimtpConfig, GroupInput, GroupTruth, LossConfig, ModelError,
+    FeatureStats, FeatureSums, ForwardMode, Gimtp, GimtpConfig, GroupInput, GroupTruth, LossConfig,
+    ModelError,
 };
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -26,6 +27,7 @@ use crate::checkpoint::{
 use crate::convert::{to_input, to_truth};
 use crate::eval::evaluate;
 use crate::optim::Adam;
+use crate::source::{fetch, SampleSource};
 
 /// File names inside [`TrainOptions::out_dir`].
 pub mod files {
@@ -81,6 +83,9 @@ impl Default for TrainOptions {
 pub enum TrainError {
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// A training sample could not be read (a bad cache record: the message names it).
+    #[error(transparent)]
+    Data(#[from] DataError),
     #[error("tensor operation failed: {0}")]
     Tensor(#[from] candle_core::Error),
     #[error("{path}: {source}")]
@@ -129,17 +134,16 @@ pub struct TrainSummary {
     pub seconds: f64,
 }
 
-struct Prepared {
-    inputs: Vec<GroupInput>,
-    truths: Vec<GroupTruth>,
-}
-
 /// Trains `cfg` on `train`, validates on `val` after every epoch and keeps the best checkpoint
 /// ([`Best::beats`]) across restarts. `observe` hears every batch and epoch.
+///
+/// The samples are read a batch at a time (plus one pass over `train` at the start for the
+/// run identity and the feature statistics), so `train` and `val` can be splits of a mapped
+/// cache larger than memory; a slice in memory gives the same run, bit for bit.
 pub fn train(
     cfg: &GimtpConfig,
-    train: &[Sample],
-    val: &[Sample],
+    train: &(impl SampleSource + ?Sized),
+    val: &(impl SampleSource + ?Sized),
     opts: &TrainOptions,
     observe: &mut dyn FnMut(TrainEvent) -> ControlFlow<()>,
 ) -> Result<TrainSummary, TrainError> {
@@ -151,13 +155,10 @@ pub fn train(
         )));
     }
     std::fs::create_dir_all(&opts.out_dir).map_err(|source| io_err(&opts.out_dir, source))?;
-    let identity = identity(cfg, train, opts);
-    let data = Prepared {
-        inputs: train.iter().map(to_input).collect(),
-        truths: train.iter().map(to_truth).collect(),
-    };
+    let (fingerprint, stats) = scan(train)?;
+    let identity = identity(cfg, train.len(), fingerprint, opts);
     let varmap = VarMap::new();
-    let (model, mut adam, mut state) = start(cfg, &data.inputs, opts, &varmap, identity)?;
+    let (model, mut adam, mut state) = start(cfg, stats, opts, &varmap, identity)?;
     let eval_model = model.detached()?;
     let mut log = CsvLog::open(&opts.out_dir.join(files::LOG), state.epochs_done > 0)?;
     let started = Instant::now();
@@ -182,7 +183,7 @@ pub fn train(
     }
     for epoch in state.epochs_done..opts.epochs {
         let t0 = Instant::now();
-        let Some(train_loss) = run_epoch(&model, &data, &mut adam, epoch, per_epoch, opts, observe)? else {
+        let Some(train_loss) = run_epoch(&model, train, &mut adam, epoch, per_epoch, opts, observe)? else {
             summary.interrupted = Some(epoch);
             break;
         };
@@ -238,14 +239,24 @@ pub fn train(
     Ok(summary)
 }
 
-/// The run's identity: the config, the options that shape the trajectory, and the data.
-fn identity(cfg: &GimtpConfig, train: &[Sample], opts: &TrainOptions) -> RunIdentity {
+/// One pass over the training samples, in order: the fingerprint of their keys (recording,
+/// target, frame) for the run identity, and the statistics of their inputs for a fresh model
+/// (a resumed one brings its own; they cost little next to decoding, which the keys need).
+fn scan(train: &(impl SampleSource + ?Sized)) -> Result<(String, FeatureStats), DataError> {
     let mut keys = Vec::with_capacity(train.len() * 16);
-    for s in train {
+    let mut sums = FeatureSums::default();
+    for i in 0..train.len() {
+        let s = train.sample(i)?;
         keys.extend(s.recording.to_le_bytes());
         keys.extend(s.target.to_le_bytes());
         keys.extend(s.frame.to_le_bytes());
+        sums.add(&to_input(&s));
     }
+    Ok((format!("{:016x}", fnv1a64(&keys)), sums.stats()))
+}
+
+/// The run's identity: the config, the options that shape the trajectory, and the data.
+fn identity(cfg: &GimtpConfig, count: usize, fingerprint: String, opts: &TrainOptions) -> RunIdentity {
     RunIdentity {
         config: cfg.clone(),
         loss: opts.loss.clone(),
@@ -255,15 +266,15 @@ fn identity(cfg: &GimtpConfig, train: &[Sample], opts: &TrainOptions) -> RunIden
         clip_norm: opts.clip_norm,
         seed: opts.seed,
         samples_per_epoch: opts.samples_per_epoch,
-        data_count: train.len(),
-        data_fingerprint: format!("{:016x}", fnv1a64(&keys)),
+        data_count: count,
+        data_fingerprint: fingerprint,
     }
 }
 
-/// A fresh seeded model with statistics of the training inputs, or the resume point.
+/// A fresh seeded model with `stats` of the training inputs, or the resume point.
 fn start(
     cfg: &GimtpConfig,
-    inputs: &[GroupInput],
+    stats: FeatureStats,
     opts: &TrainOptions,
     varmap: &VarMap,
     identity: RunIdentity,
@@ -276,8 +287,7 @@ fn start(
                 opts.out_dir.display()
             )));
         }
-        let model = Gimtp::init_trainable(cfg, opts.seed, varmap)?
-            .with_feature_stats(FeatureStats::from_groups(inputs))?;
+        let model = Gimtp::init_trainable(cfg, opts.seed, varmap)?.with_feature_stats(stats)?;
         let adam = Adam::new(varmap, opts.learning_rate)?;
         let state = TrainState {
             epochs_done: 0,
@@ -311,20 +321,21 @@ fn start(
 /// One epoch; `None` when the observer stopped it.
 fn run_epoch(
     model: &Gimtp,
-    data: &Prepared,
+    train: &(impl SampleSource + ?Sized),
     adam: &mut Adam,
     epoch: usize,
     per_epoch: usize,
     opts: &TrainOptions,
     observe: &mut dyn FnMut(TrainEvent) -> ControlFlow<()>,
 ) -> Result<Option<f64>, TrainError> {
-    let mut order: Vec<usize> = (0..data.inputs.len()).collect();
+    let mut order: Vec<usize> = (0..train.len()).collect();
     order.shuffle(&mut StdRng::seed_from_u64(opts.seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
     order.truncate(per_epoch);
     let (mut sum, mut count) = (0.0, 0usize);
     for chunk in order.chunks(opts.batch_size.max(1)) {
-        let inputs: Vec<GroupInput> = chunk.iter().map(|&i| data.inputs[i].clone()).collect();
-        let truths: Vec<GroupTruth> = chunk.iter().map(|&i| data.truths[i].clone()).collect();
+        let samples = fetch(train, chunk.iter().copied())?;
+        let inputs: Vec<GroupInput> = samples.iter().map(|s| to_input(s)).collect();
+        let truths: Vec<GroupTruth> = samples.iter().map(|s| to_truth(s)).collect();
         let batch = model.batch(&inputs, Some(&truths))?;
         let out = model.forward(&batch, ForwardMode::Train)?;
         let parts = loss_parts_weighted(&out, &batch, &opts.loss.lateral_weights)?;
