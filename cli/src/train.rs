@@ -8,10 +8,10 @@ use std::ops::ControlFlow;
 use anyhow::Context;
 use iceoryx2_bb_posix::signal::SignalHandler;
 use indicatif::{ProgressBar, ProgressStyle};
-use lanecast_data::{SampleCache, Split};
+use lanecast_data::{DataError, MappedCache, Sample, Split};
 use lanecast_model::{GimtpConfig, LossConfig};
 use lanecast_train::trainer::files;
-use lanecast_train::{train, TrainEvent, TrainOptions, TrainSummary};
+use lanecast_train::{train, CacheView, SampleSource, TrainEvent, TrainOptions, TrainSummary};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -118,11 +118,13 @@ impl ModelArgs {
     }
 }
 
+/// Trains on the mapped cache: a batch's samples are decoded when it needs them, so the
+/// process holds a batch, not the corpus.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let cache =
-        SampleCache::read(&args.cache).with_context(|| format!("reading {}", args.cache.display()))?;
+    let reading = || format!("reading {}", args.cache.display());
+    let cache = MappedCache::open(&args.cache).with_context(reading)?;
     let cfg = args.model.config()?;
-    let (train_set, val) = split_for_training(cache.samples, &args.schedule);
+    let (train_set, val) = split_mapped(&cache, &args.schedule).with_context(reading)?;
     println!(
         "{} training and {} validation samples; {} preset",
         train_set.len(),
@@ -143,8 +145,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// on a terminal (stderr), and Ctrl-C (or SIGTERM) stopping the run between two batches.
 pub fn train_with_progress(
     cfg: &GimtpConfig,
-    train_set: &[lanecast_data::Sample],
-    val: &[lanecast_data::Sample],
+    train_set: &(impl SampleSource + ?Sized),
+    val: &(impl SampleSource + ?Sized),
     opts: &TrainOptions,
 ) -> anyhow::Result<TrainSummary> {
     let _ = SignalHandler::last_signal(); // installs the handler, forgets older signals
@@ -217,18 +219,31 @@ pub fn report_end(summary: &TrainSummary, opts: &TrainOptions) -> anyhow::Result
 }
 
 /// Train and validation samples of a cache, the training part capped by `--max-samples`.
-pub fn split_for_training(
-    samples: Vec<lanecast_data::Sample>,
-    schedule: &ScheduleArgs,
-) -> (Vec<lanecast_data::Sample>, Vec<lanecast_data::Sample>) {
-    use rand::{seq::SliceRandom, SeedableRng};
+pub fn split_for_training(samples: Vec<Sample>, schedule: &ScheduleArgs) -> (Vec<Sample>, Vec<Sample>) {
     let (mut train_set, rest): (Vec<_>, Vec<_>) = samples.into_iter().partition(|s| s.split == Split::Train);
     let val: Vec<_> = rest.into_iter().filter(|s| s.split == Split::Val).collect();
+    cap_training_set(&mut train_set, schedule);
+    (train_set, val)
+}
+
+/// [`split_for_training`] of a mapped cache: the same samples in the same order, as views.
+pub fn split_mapped<'a>(
+    cache: &'a MappedCache,
+    schedule: &ScheduleArgs,
+) -> Result<(CacheView<'a>, CacheView<'a>), DataError> {
+    let mut train_set = cache.indices(Split::Train)?;
+    cap_training_set(&mut train_set, schedule);
+    Ok((CacheView::new(cache, train_set), CacheView::new(cache, cache.indices(Split::Val)?)))
+}
+
+/// `--max-samples`: the first ones after a seeded shuffle. A shuffle's permutation depends
+/// only on the length and the seed, so samples and their record indices end up alike.
+fn cap_training_set<T>(train_set: &mut Vec<T>, schedule: &ScheduleArgs) {
+    use rand::{seq::SliceRandom, SeedableRng};
     if let Some(max) = schedule.max_samples {
         train_set.shuffle(&mut rand::rngs::StdRng::seed_from_u64(schedule.seed));
         train_set.truncate(max);
     }
-    (train_set, val)
 }
 
 pub fn options(
