@@ -5,18 +5,19 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use memmap2::{Mmap, UncheckedAdvice};
+use memmap2::Mmap;
 
 use crate::cache::{decode_sample, decode_split, open_verified, CacheHeader, HEADER_LEN};
 use crate::error::DataError;
 use crate::samples::Sample;
 use crate::split::Split;
 
-/// Records read between two releases of the mapped pages (see [`MappedCache::release`]): at
-/// most about 25 MB stay mapped with random access, where a read fault maps up to 64 kB
-/// around it (about 90 MB at 1024, measured in a training run), a few MB in a pass over the
-/// file.
-const RELEASE_EVERY: usize = 256;
+/// Records read between two releases of the mapped pages (see [`MappedCache::release`]). A
+/// read fault can map the whole page-cache folio around it, up to 2 MB (Linux 6.18 here): with
+/// random access 256 reads held 340 MB of the 1 GB corpus mapped in a training run, 16 hold
+/// at most 32 MB. A release is one system call; the next read maps its folio again from the
+/// page cache.
+const RELEASE_EVERY: usize = 16;
 
 /// A verified cache file, memory-mapped; [`MappedCache::get`] decodes one record.
 #[derive(Debug)]
@@ -117,6 +118,7 @@ impl MappedCache {
         // next access maps them again from the file, whose bytes have not changed (see `open`).
         // So a reference into the mapping, here or on another thread, reads the same bytes
         // before and after. It is only a hint for memory: an error changes nothing.
-        let _ = unsafe { self.map.unchecked_advise(UncheckedAdvice::DontNeed) };
+        #[cfg(unix)]
+        let _ = unsafe { self.map.unchecked_advise(memmap2::UncheckedAdvice::DontNeed) };
     }
 }
