@@ -109,31 +109,27 @@ pub fn run_until(
     let tally = Arc::new(Mutex::new(Tally::default()));
     let stopping = Arc::new(AtomicBool::new(false));
     let first = daemon_pid.and_then(probe::sample);
-    let (go, start_rx) = std::sync::mpsc::channel::<Instant>();
+    // Every client warms up, then all start the measured load at one instant: the first wait
+    // on `ready` ends the warm-up, the second publishes `start`.
     let ready = Arc::new(std::sync::Barrier::new(config.clients + 1));
-    let starts = Arc::new(Mutex::new(start_rx));
+    let start_at = Arc::new(std::sync::OnceLock::<Instant>::new());
     let threads: Vec<_> = (0..config.clients)
         .map(|k| {
             let (config, tally, stopping) = (config.clone(), tally.clone(), stopping.clone());
-            let (ready, starts) = (ready.clone(), starts.clone());
+            let (ready, start_at) = (ready.clone(), start_at.clone());
             std::thread::spawn(move || {
                 let mut client = ClientLoop::new(k, &config);
                 client.warm_up();
                 ready.wait();
-                let start = starts
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .recv()
-                    .unwrap_or_else(|_| Instant::now());
+                ready.wait();
+                let start = *start_at.get_or_init(Instant::now);
                 client.run(start, start + config.duration, &stopping, &tally)
             })
         })
         .collect();
     ready.wait();
-    let start = Instant::now() + Duration::from_millis(200);
-    for _ in 0..config.clients {
-        let _ = go.send(start);
-    }
+    let start = *start_at.get_or_init(|| Instant::now() + Duration::from_millis(200));
+    ready.wait();
     let mut rows = Vec::new();
     let mut total = Tally::default();
     let mut next = start + config.interval;
