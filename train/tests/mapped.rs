@@ -7,8 +7,7 @@ use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use candle_core::Tensor;
-use lanecast_data::sim::{simulate, SimConfig};
-use lanecast_data::{extract_samples, highd, CacheWriter, MappedCache, SampleCache, SampleConfig, Split};
+use lanecast_data::{CacheWriter, MappedCache, SampleCache, SampleConfig, Split};
 use lanecast_model::{force_single_thread, Gimtp, GimtpConfig, LossConfig};
 use lanecast_train::checkpoint::read_state;
 use lanecast_train::trainer::files;
@@ -16,23 +15,15 @@ use lanecast_train::{train, CacheView, SampleSource, TrainEvent, TrainOptions};
 use rand::seq::SliceRandom;
 use rand::{rngs::StdRng, SeedableRng};
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lanecast-train-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
+mod common;
+use common::{scratch, simulated_minute};
 
 /// A cache of every sample of one simulated minute, all three splits.
 fn write_cache(dir: &Path) -> PathBuf {
-    let rec = dir.join("rec");
-    let sim = SimConfig { minutes: 1.0, seed: 99, warmup_s: 60.0, ..SimConfig::default() };
-    simulate(&sim, &rec, &mut |_, _| {}).expect("simulate");
-    let cfg = SampleConfig::default();
     let path = dir.join("cache.bin");
-    let mut writer = CacheWriter::create(&path, &cfg).expect("create");
-    for r in highd::read_dir(&rec, cfg.dt).expect("read back") {
-        extract_samples(&r, &cfg).iter().for_each(|s| writer.push(s).expect("push"));
+    let mut writer = CacheWriter::create(&path, &SampleConfig::default()).expect("create");
+    for s in simulated_minute(&dir.join("rec")) {
+        writer.push(&s).expect("push");
     }
     writer.finish().expect("finish");
     path

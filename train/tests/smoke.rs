@@ -6,31 +6,22 @@ use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use lanecast_data::sim::{simulate, SimConfig};
-use lanecast_data::{extract_samples, highd, Sample, SampleConfig, Split};
+use lanecast_data::{Sample, Split};
 use lanecast_model::{force_single_thread, Gimtp, GimtpConfig, LossConfig};
 use lanecast_train::calibrate::{fit_sigma_scale, Objective};
 use lanecast_train::checkpoint::{read_state, state_bytes, write_atomic, Best};
 use lanecast_train::trainer::files;
 use lanecast_train::{evaluate, train, TrainError, TrainEvent, TrainOptions, TrainSummary};
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lanecast-train-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
+mod common;
+use common::{scratch, simulated_minute};
 
 /// (train, val) from one simulated minute, made once for all tests of this file.
 fn data() -> &'static (Vec<Sample>, Vec<Sample>) {
     static DATA: OnceLock<(Vec<Sample>, Vec<Sample>)> = OnceLock::new();
     DATA.get_or_init(|| {
         let dir = scratch("data");
-        let sim = SimConfig { minutes: 1.0, seed: 99, warmup_s: 60.0, ..SimConfig::default() };
-        simulate(&sim, &dir, &mut |_, _| {}).expect("simulate");
-        let recordings = highd::read_dir(&dir, 0.2).expect("read back");
-        let samples: Vec<_> =
-            recordings.iter().flat_map(|r| extract_samples(r, &SampleConfig::default())).collect();
+        let samples = simulated_minute(&dir);
         let _ = std::fs::remove_dir_all(&dir);
         let (val, train_set): (Vec<_>, Vec<_>) =
             samples.into_iter().take(96).partition(|s| s.split != Split::Train);
