@@ -53,10 +53,11 @@ pub struct ScheduleArgs {
     pub epochs: usize,
     #[arg(long, default_value_t = 64)]
     pub batch: usize,
-    #[arg(long, default_value_t = 0.01)]
+    /// Adam's learning rate (the paper's is 0.01: too high for the profile corpus).
+    #[arg(long, default_value_t = TrainOptions::default().learning_rate)]
     pub lr: f64,
-    /// Learning-rate factor per epoch.
-    #[arg(long, default_value_t = 0.95)]
+    /// Learning-rate factor per epoch (the paper's is 0.95).
+    #[arg(long, default_value_t = TrainOptions::default().lr_decay)]
     pub lr_decay: f64,
     /// Global gradient-norm limit.
     #[arg(long, default_value_t = 5.0)]

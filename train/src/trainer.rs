@@ -37,7 +37,9 @@ pub mod files {
     pub const LOG: &str = "train_log.csv";
 }
 
-/// Knobs of a training run (the paper's values are the defaults).
+/// Knobs of a training run. The defaults are the shipped weights' schedule; the paper's
+/// learning rate, 0.01 decayed by 0.95, settled near constant velocity on the profile corpus
+/// (train/README.md).
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
     pub epochs: usize,
@@ -66,8 +68,8 @@ impl Default for TrainOptions {
         Self {
             epochs: 20,
             batch_size: 64,
-            learning_rate: 0.01,
-            lr_decay: 0.95,
+            learning_rate: 0.003,
+            lr_decay: 0.962,
             clip_norm: 5.0,
             loss: LossConfig::default(),
             seed: 1,

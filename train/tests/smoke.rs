@@ -113,7 +113,8 @@ fn optimiser_state_round_trip_makes_a_resume_exact() {
     let state = read_state(&split.out_dir.join(files::STATE)).expect("state");
     assert_eq!(state.state.epochs_done, 1);
     assert!(state.state.optimiser_steps > 0);
-    assert!((state.state.learning_rate - 0.01 * 0.95).abs() < 1e-12, "the schedule moved on");
+    let (lr, decay) = (split.learning_rate, split.lr_decay);
+    assert!((state.state.learning_rate - lr * decay).abs() < 1e-12, "the schedule moved on");
     assert_eq!(state.moments.len(), 2 * state.params.len(), "first and second moment per parameter");
     assert!(state
         .moments
