@@ -58,7 +58,7 @@ struct Args {
     max_queue_delay_ms: Option<u64>,
     /// With several clients connected, cut batches to about this much compute (0 = off).
     #[arg(long)]
-    batch_slice_ms: Option<u64>,
+    batch_slice_ms: Option<f64>,
     /// iceoryx2 configuration file (default: iceoryx2's built-in defaults; never
     /// ./config/iceoryx2.toml of the working directory).
     #[arg(long)]

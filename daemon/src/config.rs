@@ -19,7 +19,7 @@ use serde::Deserialize;
 /// max_groups_per_request = 64
 /// max_queue_groups = 512    # groups waiting for compute; beyond, `overloaded`
 /// max_queue_delay_ms = 100  # older groups get `deadline_exceeded`; 0 = no limit
-/// batch_slice_ms = 2        # with several clients, a batch computes in about this; 0 = off
+/// batch_slice_ms = 0.5      # with several clients, a batch computes in about this; 0 = off
 /// compute_threads = 1       # 1, or 2: a compute worker takes half of every batch
 /// pin_cpu = 0               # optional: pin the serving thread to this CPU
 /// worker_cpu = 1            # optional: pin the compute worker (compute_threads = 2)
@@ -47,8 +47,9 @@ pub struct DaemonConfig {
     pub max_queue_delay_ms: u64,
     /// With more than one client connected, a batch holds no more groups than the engine
     /// computes in about this long (from its measured cost per group), so that a short request
-    /// waits at most about one slice for another client's long one. 0 disables it.
-    pub batch_slice_ms: u64,
+    /// waits at most about one slice for another client's long one. 0 disables it; fractions
+    /// of a millisecond are allowed (the default, 0.5, is about one small-preset group).
+    pub batch_slice_ms: f64,
     /// iceoryx2 configuration file. Without it the daemon uses iceoryx2's built-in defaults
     /// and never reads `config/iceoryx2.toml` of its working directory.
     pub iceoryx2_config: Option<PathBuf>,
@@ -76,7 +77,7 @@ impl Default for DaemonConfig {
             max_groups_per_request: 64,
             max_queue_groups: 512,
             max_queue_delay_ms: 100,
-            batch_slice_ms: 2,
+            batch_slice_ms: 0.5,
             compute_threads: 1,
             iceoryx2_config: None,
             pin_cpu: None,
@@ -109,7 +110,7 @@ impl DaemonConfig {
     }
 
     pub fn batch_slice(&self) -> Option<Duration> {
-        (self.batch_slice_ms > 0).then(|| Duration::from_millis(self.batch_slice_ms))
+        (self.batch_slice_ms > 0.0).then(|| Duration::from_secs_f64(self.batch_slice_ms / 1e3))
     }
 
     /// Requests the daemon may hold at once: every client's active requests, twice (iceoryx2
@@ -130,6 +131,9 @@ impl DaemonConfig {
         ];
         if let Some((name, _)) = positive.iter().find(|(_, v)| *v == 0) {
             anyhow::bail!("{name} must be at least 1");
+        }
+        if !(0.0..=1e6).contains(&self.batch_slice_ms) {
+            anyhow::bail!("batch_slice_ms = {}: must be between 0 (off) and 1e6 ms", self.batch_slice_ms);
         }
         if self.compute_threads > 2 {
             anyhow::bail!(
@@ -182,6 +186,16 @@ mod tests {
         assert!(DaemonConfig { max_nodes: Some(64), ..Default::default() }.check().is_err());
         assert_eq!(DaemonConfig { max_queue_delay_ms: 0, ..Default::default() }.max_queue_delay(), None);
         assert!(DaemonConfig { compute_threads: 3, ..Default::default() }.check().is_err());
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            assert!(DaemonConfig { batch_slice_ms: bad, ..Default::default() }.check().is_err(), "{bad}");
+        }
+        let c: DaemonConfig = toml::from_str("batch_slice_ms = 3
+").expect("an integer parses");
+        assert_eq!(c.batch_slice(), Some(Duration::from_millis(3)));
+        let c: DaemonConfig = toml::from_str("batch_slice_ms = 0.25
+").expect("a fraction parses");
+        assert_eq!(c.batch_slice(), Some(Duration::from_micros(250)));
+        assert_eq!(DaemonConfig { batch_slice_ms: 0.0, ..Default::default() }.batch_slice(), None);
         let c: DaemonConfig =
             toml::from_str("compute_threads = 2\npin_cpu = 0\nworker_cpu = 1\n").expect("parses");
         assert_eq!((c.compute_threads, c.pin_cpu, c.worker_cpu), (2, Some(0), Some(1)));

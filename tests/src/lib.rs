@@ -178,10 +178,14 @@ impl Drop for Daemon {
 }
 
 /// Starts the daemon process without waiting for it; `cwd` is its working directory.
+/// `LANECAST_DAEMON_ARGS` (split on whitespace) comes after `args`, so a suite can be run
+/// against another configuration (e.g. `--batch-slice-ms 2`) without editing it.
 pub fn start(exe: &str, service: &str, args: &[String], cwd: Option<&Path>) -> Child {
+    let extra = std::env::var("LANECAST_DAEMON_ARGS").unwrap_or_default();
     let mut cmd = Command::new(exe);
     cmd.args(["--service", service, "--wait", "block"])
         .args(args)
+        .args(extra.split_whitespace())
         .env("RUST_LOG", std::env::var("LANECAST_DAEMON_LOG").unwrap_or_else(|_| "error".into()))
         .stdout(Stdio::null())
         .stderr(Stdio::inherit());
