@@ -1,7 +1,8 @@
 //! Open-loop load for `lanecastd`: `clients` client threads, each sending a request of `groups`
 //! groups `rate_hz` times a second whatever the answers do, checking that every answer belongs
 //! to its request, and a report per interval (sent, answered, failed by reason, groups by status,
-//! latency percentiles, the daemon's RSS, fds and shared-memory files).
+//! latency percentiles, the daemon's RSS, fds, shared-memory files and CPU share, and the CPU
+//! time the hypervisor stole from the machine).
 //!
 //! Used by `lanecast soak` and by the system tests in `tests/`.
 
@@ -16,6 +17,7 @@ use std::time::{Duration, Instant};
 
 use lanecast_client::{Client, ClientConfig, ClientError, Ticket, Unserved};
 use lanecast_schema::{Status, VehicleGroup};
+use probe::CpuClock;
 
 pub use report::{Failures, Latency, Report, Row};
 
@@ -71,6 +73,8 @@ struct Tally {
     failures: Failures,
     groups_by_status: [u64; 6],
     latencies_ns: Vec<u64>,
+    /// Of the answered requests, those with every group `ok` (accepted, not shed).
+    accepted_ns: Vec<u64>,
 }
 
 impl Tally {
@@ -133,6 +137,8 @@ pub fn run_until(
     let mut rows = Vec::new();
     let mut total = Tally::default();
     let mut next = start + config.interval;
+    let first_clock = CpuClock::now(daemon_pid);
+    let mut clock = first_clock;
     loop {
         if !stopping.load(Ordering::Relaxed) && stop() {
             stopping.store(true, Ordering::Relaxed);
@@ -141,7 +147,10 @@ pub fn run_until(
         let now = Instant::now();
         if now >= next || done {
             let mut t = std::mem::take(&mut *tally.lock().unwrap_or_else(|e| e.into_inner()));
-            let row = Row::new(rows.len() + 1, now.saturating_duration_since(start), &mut t, daemon_pid);
+            let now_clock = CpuClock::now(daemon_pid);
+            let cpu = now_clock.since(&clock);
+            clock = now_clock;
+            let row = Row::new(rows.len() + 1, now.saturating_duration_since(start), &mut t, daemon_pid, cpu);
             on_row(&row);
             rows.push(row);
             merge(&mut total, t);
@@ -156,7 +165,8 @@ pub fn run_until(
     for t in threads {
         crossed += t.join().unwrap_or(1);
     }
-    let summary = Row::new(0, Instant::now().saturating_duration_since(start), &mut total, daemon_pid);
+    let cpu = CpuClock::now(daemon_pid).since(&first_clock);
+    let summary = Row::new(0, Instant::now().saturating_duration_since(start), &mut total, daemon_pid, cpu);
     let mut report = Report::new(config, rows, summary, crossed, first);
     report.interrupted = stopping.load(Ordering::Relaxed);
     report
@@ -170,6 +180,7 @@ fn merge(total: &mut Tally, t: Tally) {
         *a += b;
     }
     total.latencies_ns.extend(t.latencies_ns);
+    total.accepted_ns.extend(t.accepted_ns);
 }
 
 struct InFlight {
@@ -295,6 +306,9 @@ impl<'a> ClientLoop<'a> {
                     if let Some(mut t) = lock() {
                         t.answered += 1;
                         t.latencies_ns.push(latency.as_nanos() as u64);
+                        if statuses[Status::Ok as usize] == groups as u64 {
+                            t.accepted_ns.push(latency.as_nanos() as u64);
+                        }
                         for (a, b) in t.groups_by_status.iter_mut().zip(statuses) {
                             *a += b;
                         }

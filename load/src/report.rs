@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::probe::{self, Sample};
+use crate::probe::{self, CpuUse, Sample};
 use crate::{LoadConfig, Tally};
 
 /// Requests that did not get a right answer, by reason.
@@ -80,12 +80,16 @@ pub struct Row {
     /// Groups by status: ok, invalid, deadline_exceeded, overloaded, model_not_ready, internal.
     pub groups_by_status: [u64; 6],
     pub latency: Latency,
+    /// The same over the requests whose every group came back `ok`.
+    pub accepted_latency: Latency,
     /// The daemon at the end of the row (absent when its pid is unknown or it exited).
     pub daemon: Option<Sample>,
+    /// The daemon's CPU share and the machine's steal time during the row.
+    pub cpu: CpuUse,
 }
 
 impl Row {
-    pub(crate) fn new(interval: usize, t: Duration, tally: &mut Tally, pid: Option<u32>) -> Self {
+    pub(crate) fn new(interval: usize, t: Duration, tally: &mut Tally, pid: Option<u32>, cpu: CpuUse) -> Self {
         Self {
             interval,
             t_s: t.as_secs_f64(),
@@ -94,12 +98,14 @@ impl Row {
             failed: tally.failures,
             groups_by_status: tally.groups_by_status,
             latency: Latency::of(&mut tally.latencies_ns),
+            accepted_latency: Latency::of(&mut tally.accepted_ns),
             daemon: pid.and_then(probe::sample),
+            cpu,
         }
     }
 
     pub const HEADER: &'static str = "   t s     sent answered  failed (timeout in-flight no-daemon other)   \
-         ok groups  deadline overloaded invalid internal   p50 ms   p99 ms p99.9 ms   max ms  rss MB   fds  shm";
+         ok groups  deadline overloaded invalid internal   p50 ms   p99 ms p99.9 ms   max ms  rss MB   fds  shm  cpu %  steal ms";
 
     /// The row as a line under [`Row::HEADER`].
     pub fn line(&self) -> String {
@@ -110,8 +116,9 @@ impl Row {
             (format!("{:.1}", d.rss_kb as f64 / 1024.0), d.fds.to_string(), d.shm_files.to_string())
         });
         let l = &self.latency;
+        let or_dash = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
         format!(
-            "{:>6.0} {:>8} {:>8} {:>7} ({:>7} {:>9} {:>9} {:>5}) {:>10} {:>9} {:>10} {:>7} {:>8} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7} {:>5} {:>4}",
+            "{:>6.0} {:>8} {:>8} {:>7} ({:>7} {:>9} {:>9} {:>5}) {:>10} {:>9} {:>10} {:>7} {:>8} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7} {:>5} {:>4} {:>6} {:>9}",
             self.t_s,
             self.sent,
             self.answered,
@@ -131,7 +138,9 @@ impl Row {
             l.max_ms,
             rss,
             fds,
-            shm
+            shm,
+            or_dash(self.cpu.daemon_pct),
+            or_dash(self.cpu.steal_ms)
         )
     }
 }
