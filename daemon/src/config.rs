@@ -189,11 +189,9 @@ mod tests {
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             assert!(DaemonConfig { batch_slice_ms: bad, ..Default::default() }.check().is_err(), "{bad}");
         }
-        let c: DaemonConfig = toml::from_str("batch_slice_ms = 3
-").expect("an integer parses");
+        let c: DaemonConfig = toml::from_str("batch_slice_ms = 3\n").expect("an integer parses");
         assert_eq!(c.batch_slice(), Some(Duration::from_millis(3)));
-        let c: DaemonConfig = toml::from_str("batch_slice_ms = 0.25
-").expect("a fraction parses");
+        let c: DaemonConfig = toml::from_str("batch_slice_ms = 0.25\n").expect("a fraction parses");
         assert_eq!(c.batch_slice(), Some(Duration::from_micros(250)));
         assert_eq!(DaemonConfig { batch_slice_ms: 0.0, ..Default::default() }.batch_slice(), None);
         let c: DaemonConfig =

@@ -77,7 +77,11 @@ pub struct CpuUse {
 
 impl CpuClock {
     pub fn now(pid: Option<u32>) -> Self {
-        Self { at: std::time::Instant::now(), daemon_ticks: pid.and_then(cpu_ticks), steal_ticks: steal_ticks() }
+        Self {
+            at: std::time::Instant::now(),
+            daemon_ticks: pid.and_then(cpu_ticks),
+            steal_ticks: steal_ticks(),
+        }
     }
 
     pub fn since(&self, earlier: &CpuClock) -> CpuUse {
@@ -94,7 +98,11 @@ impl CpuClock {
 fn ticks_per_second() -> f64 {
     // SAFETY: sysconf only reads a constant of the system.
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    if hz > 0 { hz as f64 } else { 100.0 }
+    if hz > 0 {
+        hz as f64
+    } else {
+        100.0
+    }
 }
 
 /// User + system time of process `pid` in clock ticks (`/proc/<pid>/stat` fields 14 and 15).

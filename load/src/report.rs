@@ -89,7 +89,13 @@ pub struct Row {
 }
 
 impl Row {
-    pub(crate) fn new(interval: usize, t: Duration, tally: &mut Tally, pid: Option<u32>, cpu: CpuUse) -> Self {
+    pub(crate) fn new(
+        interval: usize,
+        t: Duration,
+        tally: &mut Tally,
+        pid: Option<u32>,
+        cpu: CpuUse,
+    ) -> Self {
         Self {
             interval,
             t_s: t.as_secs_f64(),
