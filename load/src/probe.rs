@@ -1,6 +1,7 @@
 //! What a process holds and uses, from `/proc`: resident memory, open file descriptors,
-//! shared-memory files, CPU time; and the CPU time the hypervisor steals from the machine. Counting the daemon's own `/dev/shm` files (mapped or open) is unaffected by other
-//! programs on the machine.
+//! shared-memory files, CPU time; and the CPU time the hypervisor steals from the machine.
+//! Counting the daemon's own `/dev/shm` files (mapped or open) is unaffected by other programs
+//! on the machine.
 
 use std::collections::BTreeSet;
 
@@ -89,7 +90,7 @@ impl CpuClock {
         let ms = |a: Option<u64>, b: Option<u64>| Some(a?.checked_sub(b?)? as f64 * 1e3 / ticks_per_second());
         let daemon_ms = ms(self.daemon_ticks, earlier.daemon_ticks);
         CpuUse {
-            daemon_pct: daemon_ms.filter(|_| wall > 0.0).map(|d| d / (wall * 10.0)),
+            daemon_pct: daemon_ms.filter(|_| wall > 0.0).map(|ms| 100.0 * ms / (wall * 1e3)),
             steal_ms: ms(self.steal_ticks, earlier.steal_ticks),
         }
     }
