@@ -175,13 +175,14 @@ fn summary(r: &Report, after: Option<probe::Sample>) {
         g[0], g[2], g[3], g[1], g[5]
     );
     let a = &t.accepted_latency;
+    let [cpu, steal] = t.cpu.cells();
     println!(
         "requests with every group ok: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; daemon CPU {} %, steal {} ms",
         a.p50_ms,
         a.p99_ms,
         a.max_ms,
-        t.cpu.daemon_pct.map_or("-".into(), |v| format!("{v:.0}")),
-        t.cpu.steal_ms.map_or("-".into(), |v| format!("{v:.0}"))
+        cpu,
+        steal
     );
     if let (Some(b), Some(a)) = (r.daemon_before, after) {
         let mb = |kb: u64| kb as f64 / 1024.0;

@@ -76,6 +76,13 @@ pub struct CpuUse {
     pub steal_ms: Option<f64>,
 }
 
+impl CpuUse {
+    /// The daemon's share and the steal as table cells, whole numbers, `-` where unknown.
+    pub fn cells(&self) -> [String; 2] {
+        [self.daemon_pct, self.steal_ms].map(|v| v.map_or("-".into(), |v| format!("{v:.0}")))
+    }
+}
+
 impl CpuClock {
     pub fn now(pid: Option<u32>) -> Self {
         Self {

@@ -122,7 +122,7 @@ impl Row {
             (format!("{:.1}", d.rss_kb as f64 / 1024.0), d.fds.to_string(), d.shm_files.to_string())
         });
         let l = &self.latency;
-        let or_dash = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
+        let [cpu, steal] = self.cpu.cells();
         format!(
             "{:>6.0} {:>8} {:>8} {:>7} ({:>7} {:>9} {:>9} {:>5}) {:>10} {:>9} {:>10} {:>7} {:>8} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7} {:>5} {:>4} {:>6} {:>9}",
             self.t_s,
@@ -145,8 +145,8 @@ impl Row {
             rss,
             fds,
             shm,
-            or_dash(self.cpu.daemon_pct),
-            or_dash(self.cpu.steal_ms)
+            cpu,
+            steal
         )
     }
 }
