@@ -6,9 +6,12 @@
 //!   pushes out the newest request of the client furthest over its share, and a client over its
 //!   share is told `overloaded`.
 //! - [`capacity`]: the queue holds at most what can be computed within the maximum queueing
-//!   delay, so what is admitted is not shed by age later.
-//! - [`deadline`] / [`expired`]: shedding by age, re-checked before every batch.
-//! - [`plan_batch`]: round robin over clients, oldest request first within a client.
+//!   delay (or `overload_delay_ms` under overload), so what is admitted is not shed by age later.
+//! - [`deadline`] / [`expired`]: shedding by age, re-checked before every batch; a request
+//!   whose compute has started answers only to its client's [`budget`].
+//! - [`Pressure`]: whether clients offer more than the engine computes (sustained overload),
+//!   when the queue is cut to `overload_delay_ms`.
+//! - [`Tag`] / [`plan_batch`]: start-time fair queueing over clients at request granularity.
 
 use std::time::{Duration, Instant};
 
@@ -30,10 +33,11 @@ pub enum Admission {
 }
 
 /// Admission of `n` groups from `client` into a queue of `capacity` groups, where `loads` lists
-/// every client that has groups queued (at most once each).
+/// every client that has groups queued (at most once each). An empty queue takes any request,
+/// however large, so the capacity may be smaller than one request.
 pub fn admit(loads: &[ClientLoad], client: u128, n: usize, capacity: usize) -> Admission {
     let queued: usize = loads.iter().map(|l| l.queued).sum();
-    if queued + n <= capacity {
+    if queued == 0 || queued + n <= capacity {
         return Admission::Admit;
     }
     let own = loads.iter().find(|l| l.client == client).map(|l| l.queued);
@@ -51,17 +55,12 @@ pub fn admit(loads: &[ClientLoad], client: u128, n: usize, capacity: usize) -> A
 }
 
 /// Groups the queue may hold: `max_queue_groups`, and no more than the forward pass gets
-/// through within `max_delay` at the measured `ns_per_group` (never less than one full request).
-pub fn capacity(
-    max_queue_groups: usize,
-    max_groups_per_request: usize,
-    max_delay: Option<Duration>,
-    ns_per_group: Option<f64>,
-) -> usize {
+/// through within `max_delay` at the measured `ns_per_group` (at least one; [`admit`] lets a
+/// larger request into an empty queue).
+pub fn capacity(max_queue_groups: usize, max_delay: Option<Duration>, ns_per_group: Option<f64>) -> usize {
     match (max_delay, ns_per_group) {
         (Some(delay), Some(cost)) if cost > 0.0 => {
-            let fits = (delay.as_nanos() as f64 / cost) as usize;
-            fits.clamp(max_groups_per_request.min(max_queue_groups), max_queue_groups)
+            ((delay.as_nanos() as f64 / cost) as usize).clamp(1, max_queue_groups)
         }
         _ => max_queue_groups,
     }
@@ -86,11 +85,74 @@ pub fn batch_limit(
     }
 }
 
+/// Length of the windows in which [`Pressure`] counts offered groups.
+const PRESSURE_WINDOW: Duration = Duration::from_millis(100);
+/// Time constant of its moving average, seconds: a burst of one window does not count as
+/// overload, a flood of half a second does.
+const PRESSURE_TAU_S: f64 = 0.5;
+/// Offered load (1 = the engine busy all the time) above which the daemon counts as
+/// overloaded, and below which it no longer does.
+const PRESSURE_ENTER: f64 = 1.25;
+const PRESSURE_LEAVE: f64 = 1.0;
+
+/// Sustained overload: the groups clients offer per second (a moving average) times the
+/// measured compute cost per group. A client that pipelines requests back to back offers at
+/// most what the engine computes (a load near 1), so only clients offering more than the engine
+/// can compute, for longer than a burst, make the daemon overloaded.
+#[derive(Debug, Clone)]
+pub struct Pressure {
+    window_start: Instant,
+    window_groups: u64,
+    /// Offered groups per second.
+    rate: f64,
+    load: Option<f64>,
+    overloaded: bool,
+}
+
+impl Pressure {
+    pub fn new(now: Instant) -> Self {
+        Self { window_start: now, window_groups: 0, rate: 0.0, load: None, overloaded: false }
+    }
+
+    /// Counts the groups of a request taken in (admitted or not).
+    pub fn offer(&mut self, groups: usize) {
+        self.window_groups += groups as u64;
+    }
+
+    /// Closes the counting window if it is over and returns whether the daemon is overloaded.
+    pub fn update(&mut self, now: Instant, ns_per_group: Option<f64>) -> bool {
+        let dt = now.saturating_duration_since(self.window_start);
+        if dt < PRESSURE_WINDOW {
+            return self.overloaded;
+        }
+        let dt = dt.as_secs_f64();
+        let alpha = 1.0 - (-dt / PRESSURE_TAU_S).exp();
+        self.rate += alpha * (self.window_groups as f64 / dt - self.rate);
+        self.window_start = now;
+        self.window_groups = 0;
+        if let Some(cost) = ns_per_group {
+            let load = self.rate * cost * 1e-9;
+            self.load = Some(load);
+            self.overloaded = load > if self.overloaded { PRESSURE_LEAVE } else { PRESSURE_ENTER };
+        }
+        self.overloaded
+    }
+
+    /// The offered load of the last closed window (1 = what the engine computes), once measured.
+    pub fn load(&self) -> Option<f64> {
+        self.load
+    }
+}
+
+/// A request's own budget (`budget_ns`, 0 = none).
+pub fn budget(budget_ns: u64) -> Option<Duration> {
+    (budget_ns > 0).then(|| Duration::from_nanos(budget_ns))
+}
+
 /// How long a request's groups may wait: its own budget (`budget_ns`, 0 = none) or the daemon's
 /// maximum queueing delay, whichever is shorter.
 pub fn deadline(budget_ns: u64, max_delay: Option<Duration>) -> Option<Duration> {
-    let own = (budget_ns > 0).then(|| Duration::from_nanos(budget_ns));
-    match (own, max_delay) {
+    match (budget(budget_ns), max_delay) {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
     }
@@ -101,14 +163,34 @@ pub fn expired(received: Instant, deadline: Option<Duration>, now: Instant) -> b
     deadline.is_some_and(|d| now.saturating_duration_since(received) > d)
 }
 
+/// Where a request stands in start-time fair queueing (SFQ, Goyal, Vin and Cheng 1996), in
+/// groups of service: it starts when the virtual time reaches `start` and, once computed, its
+/// client has received service up to `finish`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tag {
+    pub start: u64,
+    pub finish: u64,
+}
+
+impl Tag {
+    /// The tag of a request of `groups` admitted at `virtual_time`, after its client's queued
+    /// request that finishes last (`client_finish`): a client is never ahead of the others by
+    /// more than what it has queued, and a client that was idle starts at the current time.
+    pub fn new(virtual_time: u64, client_finish: Option<u64>, groups: usize) -> Self {
+        let start = client_finish.map_or(virtual_time, |f| f.max(virtual_time));
+        Self { start, finish: start + groups as u64 }
+    }
+}
+
 /// A queued request as the batch former sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Candidate {
     /// Where the request lives in the queue.
     pub slot: usize,
-    pub client: u128,
     /// Arrival order.
     pub seq: u64,
+    /// Its SFQ start tag.
+    pub start: u64,
     /// Groups still waiting for compute.
     pub pending: usize,
 }
@@ -121,61 +203,28 @@ pub struct Take {
 }
 
 /// Forms the next batch of at most `max_batch` groups into `out` (cleared first) and returns
-/// the client served first, to pass as `after` next time.
+/// the start tag of the first request served: the new virtual time.
 ///
-/// Round robin: the clients with pending groups take turns, starting with the first client after
-/// `after` (in client id order), each adding up to `max_batch / clients` groups per turn from
-/// its oldest requests, until the batch is full or nothing is left. `candidates` is reordered
-/// and its `pending` counts are used up; `clients` is scratch space. Neither allocates when the
-/// vectors have the capacity of the queue.
-pub fn plan_batch(
-    candidates: &mut [Candidate],
-    max_batch: usize,
-    after: Option<u128>,
-    clients: &mut Vec<u128>,
-    out: &mut Vec<Take>,
-) -> Option<u128> {
+/// Requests are served whole in the order of their start tags (fewest pending groups first
+/// among equal tags, then arrival), so under overload requests finish one after another instead
+/// of all advancing together and all finishing late, while a client with little queued work
+/// gets the smallest tag and goes into the next batch beside a flooder. `candidates` is
+/// reordered; nothing allocates when `out` has the capacity of the queue.
+pub fn plan_batch(candidates: &mut [Candidate], max_batch: usize, out: &mut Vec<Take>) -> Option<u64> {
     out.clear();
-    clients.clear();
-    candidates.sort_unstable_by_key(|c| (c.client, c.seq));
-    for c in candidates.iter().filter(|c| c.pending > 0) {
-        if clients.last() != Some(&c.client) {
-            clients.push(c.client);
-        }
-    }
-    if clients.is_empty() || max_batch == 0 {
-        return None;
-    }
-    let start = after.map_or(0, |a| clients.iter().position(|&c| c > a).unwrap_or(0));
-    let quantum = (max_batch / clients.len()).max(1);
+    candidates.sort_unstable_by_key(|c| (c.start, c.pending, c.seq));
     let mut room = max_batch;
-    while room > 0 {
-        let before = room;
-        for k in 0..clients.len() {
-            let client = clients[(start + k) % clients.len()];
-            let mut turn = quantum.min(room);
-            for c in candidates.iter_mut().filter(|c| c.client == client && c.pending > 0) {
-                if turn == 0 {
-                    break;
-                }
-                let n = c.pending.min(turn);
-                c.pending -= n;
-                turn -= n;
-                room -= n;
-                match out.iter_mut().find(|t| t.slot == c.slot) {
-                    Some(t) => t.groups += n,
-                    None => out.push(Take { slot: c.slot, groups: n }),
-                }
-            }
-            if room == 0 {
-                break;
-            }
-        }
-        if room == before {
+    let mut first = None;
+    for c in candidates.iter().filter(|c| c.pending > 0) {
+        if room == 0 {
             break;
         }
+        let groups = c.pending.min(room);
+        room -= groups;
+        out.push(Take { slot: c.slot, groups });
+        first.get_or_insert(c.start);
     }
-    Some(clients[start])
+    first
 }
 
 #[cfg(test)]
@@ -218,13 +267,16 @@ mod tests {
     fn capacity_follows_the_delay_budget() {
         let delay = Some(Duration::from_millis(100));
         // 1 ms per group: 100 groups fit in 100 ms.
-        assert_eq!(capacity(512, 64, delay, Some(1e6)), 100);
-        // Slow: never below one full request; fast: never above max_queue_groups.
-        assert_eq!(capacity(512, 64, delay, Some(1e8)), 64);
-        assert_eq!(capacity(512, 64, delay, Some(1e3)), 512);
+        assert_eq!(capacity(512, delay, Some(1e6)), 100);
+        // Slow: never below one group; fast: never above max_queue_groups.
+        assert_eq!(capacity(512, delay, Some(1e9)), 1);
+        assert_eq!(capacity(512, delay, Some(1e3)), 512);
         // Not measured yet, or no delay limit.
-        assert_eq!(capacity(512, 64, delay, None), 512);
-        assert_eq!(capacity(512, 64, None, Some(1e6)), 512);
+        assert_eq!(capacity(512, delay, None), 512);
+        assert_eq!(capacity(512, None, Some(1e6)), 512);
+        // A queue smaller than a request still takes one when it is empty, and only then.
+        assert_eq!(admit(&[], 1, 64, 20), Admission::Admit);
+        assert_eq!(admit(&[load(2, 1)], 1, 64, 20), Admission::Overloaded);
     }
 
     #[test]
@@ -256,58 +308,144 @@ mod tests {
         assert!(!expired(later, daemon, t0));
     }
 
-    fn cand(slot: usize, client: u128, seq: u64, pending: usize) -> Candidate {
-        Candidate { slot, client, seq, pending }
+    #[test]
+    fn pressure_needs_a_sustained_flood_and_ends_with_it() {
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        // 1 ms per group: 1,000 groups a second keep the engine busy.
+        let cost = Some(1e6);
+        let mut p = Pressure::new(t0);
+        // One burst of 300 groups (three times what a window can compute) is not overload.
+        p.offer(300);
+        assert!(!p.update(at(100), cost));
+        assert!(!p.update(at(200), cost));
+        // Nor is a steady offer of what the engine computes (a pipelining client).
+        let mut steady = Pressure::new(t0);
+        for w in 1..=50 {
+            steady.offer(100);
+            assert!(!steady.update(at(100 * w), cost), "window {w}");
+        }
+        let load = steady.load().expect("measured");
+        assert!((0.95..=1.0).contains(&load), "{load}");
+        // Four times that, for half a second, is; it ends a second or two after the flood.
+        let (mut entered, mut left) = (None, None);
+        for w in 1..=60u64 {
+            if w <= 30 {
+                p.offer(400);
+            }
+            let over = p.update(at(200 + 100 * w), cost);
+            if over && entered.is_none() {
+                entered = Some(w);
+            }
+            if !over && entered.is_some() && left.is_none() {
+                left = Some(w);
+            }
+        }
+        assert!(entered.is_some_and(|w| (2..=5).contains(&w)), "entered at window {entered:?}");
+        assert!(left.is_some_and(|w| (31..=50).contains(&w)), "left at window {left:?}");
+        // Without a measured cost nothing counts as overload; a window not yet over changes nothing.
+        let mut unmeasured = Pressure::new(t0);
+        unmeasured.offer(1_000_000);
+        assert!(!unmeasured.update(at(100), None));
+        assert!(!p.update(at(6_250), cost));
     }
 
-    fn plan(cands: &mut [Candidate], max_batch: usize, after: Option<u128>) -> (Vec<Take>, Option<u128>) {
+    fn cand(slot: usize, seq: u64, start: u64, pending: usize) -> Candidate {
+        Candidate { slot, seq, start, pending }
+    }
+
+    fn plan(cands: &mut [Candidate], max_batch: usize) -> (Vec<Take>, Option<u64>) {
         let mut out = Vec::new();
-        let first = plan_batch(cands, max_batch, after, &mut Vec::new(), &mut out);
-        out.sort_by_key(|t| t.slot);
+        let first = plan_batch(cands, max_batch, &mut out);
         (out, first)
+    }
+
+    /// Admits requests of (client, groups) in order at virtual time 0, the way the queue tags
+    /// them, and returns their tags.
+    fn admit_all(requests: &[(u128, usize)]) -> Vec<Tag> {
+        let mut tags: Vec<(u128, Tag)> = Vec::new();
+        for &(client, groups) in requests {
+            let last = tags.iter().filter(|(c, _)| *c == client).map(|(_, t)| t.finish).max();
+            tags.push((client, Tag::new(0, last, groups)));
+        }
+        tags.into_iter().map(|(_, t)| t).collect()
+    }
+
+    #[test]
+    fn tags_follow_the_client_and_the_virtual_time() {
+        assert_eq!(Tag::new(10, None, 4), Tag { start: 10, finish: 14 });
+        assert_eq!(Tag::new(10, Some(30), 4), Tag { start: 30, finish: 34 });
+        // A client whose queued work finished in the past starts now, with no credit saved up.
+        assert_eq!(Tag::new(10, Some(3), 4), Tag { start: 10, finish: 14 });
     }
 
     #[test]
     fn light_client_gets_into_the_next_batch_beside_a_flooder() {
         // Client 1 floods with four 64-group requests that arrived first; client 2 sends 1 group.
-        let mut cands =
-            [cand(0, 1, 0, 64), cand(1, 1, 1, 64), cand(2, 1, 2, 64), cand(3, 1, 3, 64), cand(4, 2, 4, 1)];
-        let (takes, first) = plan(&mut cands, 64, None);
-        assert_eq!(takes, vec![Take { slot: 0, groups: 63 }, Take { slot: 4, groups: 1 }]);
-        assert_eq!(first, Some(1));
+        let tags = admit_all(&[(1, 64), (1, 64), (1, 64), (1, 64), (2, 1)]);
+        let mut cands: Vec<Candidate> = tags
+            .iter()
+            .enumerate()
+            .map(|(i, t)| cand(i, i as u64, t.start, (t.finish - t.start) as usize))
+            .collect();
+        let (takes, first) = plan(&mut cands, 64);
+        assert_eq!(takes, vec![Take { slot: 4, groups: 1 }, Take { slot: 0, groups: 63 }]);
+        assert_eq!(first, Some(0));
     }
 
     #[test]
-    fn oldest_request_first_within_a_client() {
-        let mut cands = [cand(5, 1, 9, 4), cand(2, 1, 3, 4)];
-        let (takes, _) = plan(&mut cands, 6, None);
-        assert_eq!(takes, vec![Take { slot: 2, groups: 4 }, Take { slot: 5, groups: 2 }]);
+    fn requests_finish_one_after_another_under_overload() {
+        // Four clients with two 32-group requests each and batches of 8: the first request of
+        // every client is finished before any second one starts, and the batch former stays on
+        // one request until it is done instead of advancing all of them.
+        let requests: Vec<(u128, usize)> = (0..8).map(|i| (i % 4, 32)).collect();
+        let tags = admit_all(&requests);
+        let mut pending: Vec<usize> = vec![32; 8];
+        let mut finished = Vec::new();
+        while pending.iter().any(|&p| p > 0) {
+            let mut cands: Vec<Candidate> = (0..8)
+                .filter(|&i| pending[i] > 0)
+                .map(|i| cand(i, i as u64, tags[i].start, pending[i]))
+                .collect();
+            let (takes, _) = plan(&mut cands, 8);
+            assert_eq!(takes.len(), 1, "one request at a time: {takes:?}");
+            pending[takes[0].slot] -= takes[0].groups;
+            if pending[takes[0].slot] == 0 {
+                finished.push(takes[0].slot);
+            }
+        }
+        assert_eq!(finished, vec![0, 1, 2, 3, 4, 5, 6, 7]);
     }
 
     #[test]
-    fn turns_rotate_between_batches() {
-        // Three clients with plenty of work and a batch of 2: one group each per turn, and the
-        // next batch starts with the client after the one served first.
-        let mk = || [cand(0, 10, 0, 8), cand(1, 20, 1, 8), cand(2, 30, 2, 8)];
-        let (takes, first) = plan(&mut mk(), 2, None);
-        assert_eq!(first, Some(10));
-        assert_eq!(takes, vec![Take { slot: 0, groups: 1 }, Take { slot: 1, groups: 1 }]);
-        let (takes, first) = plan(&mut mk(), 2, first);
-        assert_eq!(first, Some(20));
-        assert_eq!(takes, vec![Take { slot: 1, groups: 1 }, Take { slot: 2, groups: 1 }]);
-        let (_, first) = plan(&mut mk(), 2, Some(30));
-        assert_eq!(first, Some(10));
+    fn a_flooder_gets_its_share_not_its_backlog() {
+        // Client 1 has queued 4 x 32 groups, client 2 arrives with 2 x 8 later: both of client
+        // 2's requests go before client 1's second.
+        let tags = admit_all(&[(1, 32), (1, 32), (1, 32), (1, 32), (2, 8), (2, 8)]);
+        let order: Vec<u64> = {
+            let mut idx: Vec<usize> = (0..6).collect();
+            idx.sort_by_key(|&i| (tags[i].start, tags[i].finish - tags[i].start, i));
+            idx.into_iter().map(|i| i as u64).collect()
+        };
+        assert_eq!(order, vec![4, 0, 5, 1, 2, 3]);
     }
 
     #[test]
     fn batch_is_filled_and_bounded() {
-        let mut cands = [cand(0, 1, 0, 3), cand(1, 2, 1, 100)];
-        let (takes, _) = plan(&mut cands, 64, None);
+        let mut cands = [cand(0, 0, 0, 3), cand(1, 1, 0, 100)];
+        let (takes, first) = plan(&mut cands, 64);
         assert_eq!(takes, vec![Take { slot: 0, groups: 3 }, Take { slot: 1, groups: 61 }]);
-        let total: usize = takes.iter().map(|t| t.groups).sum();
-        assert_eq!(total, 64);
-        let mut few = [cand(0, 1, 0, 2)];
-        assert_eq!(plan(&mut few, 64, None).0, vec![Take { slot: 0, groups: 2 }]);
-        assert_eq!(plan(&mut [cand(0, 1, 0, 0)], 64, None), (vec![], None));
+        assert_eq!(first, Some(0));
+        let mut few = [cand(0, 0, 7, 2)];
+        assert_eq!(plan(&mut few, 64), (vec![Take { slot: 0, groups: 2 }], Some(7)));
+        assert_eq!(plan(&mut [cand(0, 0, 0, 0)], 64), (vec![], None));
+        assert_eq!(plan(&mut [cand(0, 0, 0, 5)], 0), (vec![], None));
+    }
+
+    #[test]
+    fn arrival_order_breaks_ties() {
+        let mut cands = [cand(5, 9, 0, 4), cand(2, 3, 0, 4)];
+        let (takes, _) = plan(&mut cands, 6);
+        assert_eq!(takes, vec![Take { slot: 2, groups: 4 }, Take { slot: 5, groups: 2 }]);
     }
 }

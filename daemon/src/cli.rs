@@ -56,6 +56,9 @@ struct Args {
     /// Longest a group waits for compute before it is answered `deadline_exceeded` (0 = no limit).
     #[arg(long)]
     max_queue_delay_ms: Option<u64>,
+    /// Under sustained overload, queue only this much compute and refuse what waits longer (0 = off).
+    #[arg(long)]
+    overload_delay_ms: Option<u64>,
     /// With several clients connected, cut batches to about this much compute (0 = off).
     #[arg(long)]
     batch_slice_ms: Option<f64>,
@@ -94,6 +97,7 @@ fn config_from(args: &Args) -> anyhow::Result<DaemonConfig> {
         max_groups_per_request,
         max_queue_groups,
         max_queue_delay_ms,
+        overload_delay_ms,
         batch_slice_ms,
         compute_threads,
         metrics_addr
@@ -139,6 +143,7 @@ fn parse_args() -> Args {
         ("max_groups_per_request", d.max_groups_per_request.to_string()),
         ("max_queue_groups", d.max_queue_groups.to_string()),
         ("max_queue_delay_ms", d.max_queue_delay_ms.to_string()),
+        ("overload_delay_ms", d.overload_delay_ms.to_string()),
         ("compute_threads", d.compute_threads.to_string()),
         ("iceoryx2_config", "iceoryx2's built-in defaults".to_string()),
         ("metrics_addr", "off".to_string()),
@@ -229,7 +234,7 @@ fn serve() -> anyhow::Result<()> {
     info!(
         "lanecastd serving '{}' with wait strategy {}: {summary}, max_batch {}, max_clients {}, \
          max_nodes {}, max_requests_per_client {}, max_groups_per_request {}, max_queue_groups {}, \
-         max_queue_delay_ms {}, batch_slice_ms {}, compute_threads {}",
+         max_queue_delay_ms {}, overload_delay_ms {}, batch_slice_ms {}, compute_threads {}",
         config.service,
         server.wait_strategy(),
         config.max_batch,
@@ -239,6 +244,7 @@ fn serve() -> anyhow::Result<()> {
         config.max_groups_per_request,
         config.max_queue_groups,
         config.max_queue_delay_ms,
+        config.overload_delay_ms,
         config.batch_slice_ms,
         config.compute_threads,
     );

@@ -19,6 +19,7 @@ use serde::Deserialize;
 /// max_groups_per_request = 64
 /// max_queue_groups = 512    # groups waiting for compute; beyond, `overloaded`
 /// max_queue_delay_ms = 100  # older groups get `deadline_exceeded`; 0 = no limit
+/// overload_delay_ms = 20    # under sustained overload the queue holds this much; 0 = off
 /// batch_slice_ms = 0.5      # with several clients, a batch computes in about this; 0 = off
 /// compute_threads = 1       # 1, or 2: a compute worker takes half of every batch
 /// pin_cpu = 0               # optional: pin the serving thread to this CPU
@@ -41,10 +42,17 @@ pub struct DaemonConfig {
     pub max_requests_per_client: usize,
     pub max_groups_per_request: usize,
     pub max_queue_groups: usize,
-    /// Longest a group may wait for its forward pass before it is answered
-    /// `deadline_exceeded` (the daemon's default deadline, like Triton's queue timeout);
-    /// a request's own `budget_ns` can only shorten it. 0 disables it.
+    /// Longest a request may wait for its compute to start before its groups are answered
+    /// `deadline_exceeded` (the daemon's default deadline, like Triton's queue timeout); a
+    /// request's own `budget_ns` can only shorten it, and it alone still applies once the
+    /// compute has started. 0 disables it.
     pub max_queue_delay_ms: u64,
+    /// Under sustained overload (clients offer more groups per second than the engine computes,
+    /// for longer than a burst: [`crate::admission::Pressure`]) the queue holds only what the
+    /// engine computes in this long, and a request not admitted within it is answered
+    /// `overloaded`: accepted requests stay fast and the rest learn it early, instead of every
+    /// request waiting out `max_queue_delay_ms`. 0 disables it.
+    pub overload_delay_ms: u64,
     /// With more than one client connected, a batch holds no more groups than the engine
     /// computes in about this long (from its measured cost per group), so that a short request
     /// waits at most about one slice for another client's long one. 0 disables it; fractions
@@ -77,6 +85,7 @@ impl Default for DaemonConfig {
             max_groups_per_request: 64,
             max_queue_groups: 512,
             max_queue_delay_ms: 100,
+            overload_delay_ms: 20,
             batch_slice_ms: 0.5,
             compute_threads: 1,
             iceoryx2_config: None,
@@ -109,6 +118,11 @@ impl DaemonConfig {
         (self.max_queue_delay_ms > 0).then(|| Duration::from_millis(self.max_queue_delay_ms))
     }
 
+    /// How long the queue and the admission wait may be under sustained overload, if cut.
+    pub fn overload_delay(&self) -> Option<Duration> {
+        (self.overload_delay_ms > 0).then(|| Duration::from_millis(self.overload_delay_ms))
+    }
+
     pub fn batch_slice(&self) -> Option<Duration> {
         (self.batch_slice_ms > 0.0).then(|| Duration::from_secs_f64(self.batch_slice_ms / 1e3))
     }
@@ -134,6 +148,14 @@ impl DaemonConfig {
         }
         if !(0.0..=1e6).contains(&self.batch_slice_ms) {
             anyhow::bail!("batch_slice_ms = {}: must be between 0 (off) and 1e6 ms", self.batch_slice_ms);
+        }
+        if self.max_queue_delay_ms > 0 && self.overload_delay_ms > self.max_queue_delay_ms {
+            anyhow::bail!(
+                "overload_delay_ms {} exceeds max_queue_delay_ms {}: under overload the queue is cut, \
+                 never lengthened; lower overload_delay_ms or set it to 0 (off)",
+                self.overload_delay_ms,
+                self.max_queue_delay_ms
+            );
         }
         if self.compute_threads > 2 {
             anyhow::bail!(
@@ -186,6 +208,10 @@ mod tests {
         assert!(DaemonConfig { max_nodes: Some(64), ..Default::default() }.check().is_err());
         assert_eq!(DaemonConfig { max_queue_delay_ms: 0, ..Default::default() }.max_queue_delay(), None);
         assert!(DaemonConfig { compute_threads: 3, ..Default::default() }.check().is_err());
+        assert!(DaemonConfig { overload_delay_ms: 101, ..Default::default() }.check().is_err());
+        let no_limit = DaemonConfig { max_queue_delay_ms: 0, overload_delay_ms: 500, ..Default::default() };
+        assert!(no_limit.check().is_ok());
+        assert_eq!(DaemonConfig { overload_delay_ms: 0, ..Default::default() }.overload_delay(), None);
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             assert!(DaemonConfig { batch_slice_ms: bad, ..Default::default() }.check().is_err(), "{bad}");
         }
@@ -218,6 +244,7 @@ mod tests {
             max_groups_per_request: d.max_groups_per_request,
             max_queue_groups: d.max_queue_groups,
             max_queue_delay_ms: d.max_queue_delay_ms,
+            overload_delay_ms: d.overload_delay_ms,
             batch_slice_ms: d.batch_slice_ms,
             iceoryx2_config: None,
             compute_threads: d.compute_threads,

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use lanecast_schema::VehicleGroup;
 
-use crate::admission::{Candidate, ClientLoad};
+use crate::admission::{Candidate, ClientLoad, Tag};
 
 /// A held request.
 #[derive(Debug)]
@@ -22,11 +22,18 @@ pub struct Held<H> {
     pub client: u128,
     pub request_id: u64,
     pub received: Instant,
+    /// Until its compute starts: the shorter of its client's budget and the daemon's
+    /// `max_queue_delay_ms` (the queueing limit).
     pub deadline: Option<Duration>,
+    /// Once its compute has started: its client's budget only. The daemon finishes what it has
+    /// started rather than send half an answer.
+    pub budget: Option<Duration>,
     /// Arrival order (set by [`Queue::insert`]).
     pub seq: u64,
     /// Groups of the request whose answer is not written yet.
     pub undecided: usize,
+    /// Its place in fair queueing, once its groups are queued ([`Queue::tag`]).
+    pub tag: Option<Tag>,
 }
 
 /// One slot of the table. `pending` keeps its capacity while the slot is free.
@@ -55,6 +62,8 @@ pub struct Queue<H> {
     free: Vec<u16>,
     queued: usize,
     next_seq: u64,
+    /// SFQ's virtual time: the start tag of the latest request a batch served.
+    virtual_time: u64,
 }
 
 impl<H> Queue<H> {
@@ -72,6 +81,7 @@ impl<H> Queue<H> {
             free: (0..max_groups as u16).rev().collect(),
             queued: 0,
             next_seq: 0,
+            virtual_time: 0,
         }
     }
 
@@ -138,6 +148,45 @@ impl<H> Queue<H> {
         self.queued += 1;
     }
 
+    /// Gives the request in `slot` its fair-queueing tag for the groups it has queued, after
+    /// the queued requests of its client.
+    pub fn tag(&mut self, slot: usize) {
+        let groups = self.pending(slot);
+        let Some(client) = self.held(slot).map(|h| h.client) else { return };
+        let last = self
+            .slots
+            .iter()
+            .filter_map(|s| s.held.as_ref())
+            .filter(|h| h.client == client)
+            .filter_map(|h| h.tag.map(|t| t.finish))
+            .max();
+        let tag = Tag::new(self.virtual_time, last, groups);
+        if let Some(h) = self.held_mut(slot) {
+            h.tag = Some(tag);
+        }
+    }
+
+    /// Moves the virtual time to the start tag of a request a batch serves (it never goes back).
+    pub fn advance(&mut self, start: u64) {
+        self.virtual_time = self.virtual_time.max(start);
+    }
+
+    /// Whether some group of the request in `slot` has gone into a batch.
+    pub fn started(&self, slot: usize) -> bool {
+        self.slots.get(slot).is_some_and(|s| s.next > 0)
+    }
+
+    /// How long the request in `slot` may have waited by now: its deadline until its compute
+    /// starts, its budget after.
+    pub fn limit(&self, slot: usize) -> Option<Duration> {
+        let held = self.held(slot)?;
+        if self.started(slot) {
+            held.budget
+        } else {
+            held.deadline
+        }
+    }
+
     /// Groups of the request in `slot` still waiting for compute.
     pub fn pending(&self, slot: usize) -> usize {
         self.slots.get(slot).map_or(0, |s| s.pending.len() - s.next)
@@ -173,7 +222,8 @@ impl<H> Queue<H> {
             if let Some(h) = &s.held {
                 let pending = s.pending.len() - s.next;
                 if pending > 0 {
-                    out.push(Candidate { slot, client: h.client, seq: h.seq, pending });
+                    let start = h.tag.map_or(self.virtual_time, |t| t.start);
+                    out.push(Candidate { slot, seq: h.seq, start, pending });
                 }
             }
         }
@@ -195,12 +245,14 @@ impl<H> Queue<H> {
         }
     }
 
-    /// The newest request of `client` that still has pending groups.
-    pub fn newest_of(&self, client: u128) -> Option<usize> {
+    /// The newest request of `client` whose compute has not started (evicting one that has
+    /// would throw away work already done).
+    pub fn newest_unstarted_of(&self, client: u128) -> Option<usize> {
         self.slots
             .iter()
             .enumerate()
-            .filter(|(_, s)| s.held.as_ref().is_some_and(|h| h.client == client) && s.pending.len() > s.next)
+            .filter(|(_, s)| s.held.as_ref().is_some_and(|h| h.client == client))
+            .filter(|(_, s)| s.next == 0 && !s.pending.is_empty())
             .max_by_key(|(_, s)| s.held.as_ref().map_or(0, |h| h.seq))
             .map(|(i, _)| i)
     }
@@ -235,8 +287,10 @@ mod tests {
             request_id: 0,
             received: Instant::now(),
             deadline: None,
+            budget: None,
             seq: 0,
             undecided: 0,
+            tag: None,
         }
     }
 
@@ -264,6 +318,47 @@ mod tests {
     }
 
     #[test]
+    fn a_started_request_answers_to_its_budget_only() {
+        let mut q: Queue<()> = Queue::new(1, 2, 2);
+        let (deadline, budget) = (Some(Duration::from_millis(100)), Some(Duration::from_millis(500)));
+        let slot = q.insert(Held { deadline, budget, ..held(1) }).expect("room");
+        for i in 0..2 {
+            let copy = q.take_copy().expect("room");
+            q.enqueue(slot, i, copy);
+        }
+        assert_eq!(q.limit(slot), deadline);
+        let first = q.pop(slot).expect("pending");
+        q.release(first.copy);
+        assert_eq!(q.limit(slot), budget);
+        assert_eq!(q.limit(7), None);
+    }
+
+    #[test]
+    fn tags_queue_a_client_behind_its_own_work() {
+        let mut q: Queue<()> = Queue::new(4, 4, 16);
+        let enqueue = |q: &mut Queue<()>, client: u128, n: usize| {
+            let slot = q.insert(held(client)).expect("room");
+            for i in 0..n {
+                let copy = q.take_copy().expect("room");
+                q.enqueue(slot, i, copy);
+            }
+            q.tag(slot);
+            q.held(slot).and_then(|h| h.tag).expect("tagged")
+        };
+        assert_eq!(enqueue(&mut q, 1, 4), Tag { start: 0, finish: 4 });
+        assert_eq!(enqueue(&mut q, 1, 2), Tag { start: 4, finish: 6 });
+        assert_eq!(enqueue(&mut q, 2, 3), Tag { start: 0, finish: 3 });
+        q.advance(5);
+        q.advance(2);
+        assert_eq!(enqueue(&mut q, 3, 1), Tag { start: 5, finish: 6 }, "virtual time never goes back");
+        let mut cands = Vec::new();
+        q.candidates(&mut cands);
+        let mut starts: Vec<u64> = cands.iter().map(|c| c.start).collect();
+        starts.sort_unstable();
+        assert_eq!(starts, vec![0, 0, 4, 5]);
+    }
+
+    #[test]
     fn loads_candidates_and_newest() {
         let mut q: Queue<()> = Queue::new(4, 4, 8);
         let slots: Vec<usize> = [7u128, 9, 7].iter().map(|&c| q.insert(held(c)).expect("room")).collect();
@@ -277,10 +372,19 @@ mod tests {
         q.loads(&mut loads);
         loads.sort_by_key(|l| l.client);
         assert_eq!(loads, vec![ClientLoad { client: 7, queued: 5 }, ClientLoad { client: 9, queued: 1 }]);
-        assert_eq!(q.newest_of(7), Some(slots[2]));
-        assert_eq!(q.newest_of(8), None);
+        assert!(!q.started(slots[2]));
+        assert_eq!(q.newest_unstarted_of(7), Some(slots[2]));
+        assert_eq!(q.newest_unstarted_of(8), None);
         let mut cands = Vec::new();
         q.candidates(&mut cands);
         assert_eq!(cands.iter().map(|c| c.pending).sum::<usize>(), 6);
+        // Once its compute has started, a request is no longer the one to push out.
+        let first = q.pop(slots[2]).expect("pending");
+        q.release(first.copy);
+        assert!(q.started(slots[2]));
+        assert_eq!(q.newest_unstarted_of(7), Some(slots[0]));
+        let first = q.pop(slots[0]).expect("pending");
+        q.release(first.copy);
+        assert_eq!(q.newest_unstarted_of(7), None);
     }
 }

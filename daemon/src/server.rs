@@ -1,7 +1,8 @@
 //! The serving loop. Each turn: take in every waiting request and answer at once what needs no
 //! compute (whole-request rejections, invalid and `overloaded` groups); drop requests nobody
-//! waits for; shed groups that waited past their deadline; run one batch formed round robin over
-//! the clients; send every request that is now complete. Only an empty queue waits.
+//! waits for; shed groups that waited past their deadline; run one batch formed by fair queueing
+//! over the clients (whole requests in start-tag order); send every request that is now
+//! complete. Only an empty queue waits.
 //!
 //! Each request's response is loaned when the request is taken in and every group's answer is
 //! written into it exactly once, when that group is decided; it is sent when the last one is.
@@ -17,7 +18,7 @@ use lanecast_schema::{
 };
 use tracing::{debug_span, info};
 
-use crate::admission::{self, Admission, Candidate, ClientLoad, Take};
+use crate::admission::{self, Admission, Candidate, ClientLoad, Pressure, Take};
 use crate::alloc_audit::{self, Scope};
 use crate::config::DaemonConfig;
 use crate::engine::Engine;
@@ -53,7 +54,6 @@ impl std::fmt::Debug for Pending {
 struct Scratch {
     loads: Vec<ClientLoad>,
     candidates: Vec<Candidate>,
-    clients: Vec<u128>,
     takes: Vec<Take>,
     batch: Vec<Queued>,
     valid: Vec<(u16, u16)>,
@@ -75,8 +75,9 @@ pub struct Server {
     last_status: Instant,
     /// Smoothed forward-pass cost per group, once measured.
     ns_per_group: Option<f64>,
-    /// The client served first in the last batch (round robin).
-    after: Option<u128>,
+    /// Whether clients offer more than the engine computes.
+    pressure: Pressure,
+    overloaded: bool,
     /// Where the reload thread offers a validated engine, if reloads are enabled.
     reload: Option<ReloadSlot>,
     // Held requests before the ports they came from, the ports before the housekeeping thread.
@@ -121,7 +122,6 @@ impl Server {
         let scratch = Scratch {
             loads: Vec::with_capacity(held),
             candidates: Vec::with_capacity(held),
-            clients: Vec::with_capacity(held),
             takes: Vec::with_capacity(held.max(config.max_batch)),
             batch: Vec::with_capacity(config.max_batch),
             valid: Vec::with_capacity(per_request),
@@ -139,7 +139,8 @@ impl Server {
             started: Instant::now(),
             last_status: Instant::now(),
             ns_per_group: None,
-            after: None,
+            pressure: Pressure::new(Instant::now()),
+            overloaded: false,
             reload: None,
             queue: Queue::new(held, per_request, config.max_queue_groups),
             ports,
@@ -283,6 +284,7 @@ impl Server {
         };
         let n = groups.len();
         self.stats.status.groups += n as u64;
+        self.pressure.offer(n);
         let loaned = {
             let _accepted = alloc_audit::enter(Scope::Iceoryx2);
             active.loan_slice_uninit(n)
@@ -297,8 +299,10 @@ impl Server {
             request_id: header.request_id,
             received,
             deadline: admission::deadline(header.budget_ns, self.max_delay),
+            budget: admission::budget(header.budget_ns),
             seq: 0,
             undecided: n,
+            tag: None,
         };
         match self.queue.insert(held) {
             Ok(slot) => self.send_if_complete(slot),
@@ -312,15 +316,14 @@ impl Server {
     /// not admitted yet keeps waiting, uncopied, and holds one of its client's few in-flight
     /// requests: a flooding client is slowed by its own backlog instead of being answered
     /// `overloaded` as fast as it can send. It is answered `deadline_exceeded` when its deadline
-    /// passes, or `overloaded` at once if it has none.
+    /// passes, `overloaded` once it has waited `overload_delay_ms` while the daemon is
+    /// overloaded (when the queue is cut to that delay too), or `overloaded` at once if it has
+    /// no deadline.
     fn admit_waiting(&mut self) {
         let now = Instant::now();
-        let capacity = admission::capacity(
-            self.config.max_queue_groups,
-            self.config.max_groups_per_request,
-            self.max_delay,
-            self.ns_per_group,
-        );
+        let patience = self.overload_patience(now);
+        let capacity =
+            admission::capacity(self.config.max_queue_groups, patience.or(self.max_delay), self.ns_per_group);
         let s = &mut self.scratch;
         s.waiting.clear();
         s.waiting.extend(self.queue.slots().filter_map(|slot| {
@@ -330,7 +333,7 @@ impl Server {
         for i in 0..self.scratch.waiting.len() {
             let slot = self.scratch.waiting[i].1;
             let Some(held) = self.queue.held(slot) else { continue };
-            let (client, deadline) = (held.client, held.deadline);
+            let (client, deadline, received) = (held.client, held.deadline, held.received);
             let n = held.undecided;
             if admission::expired(held.received, deadline, now) {
                 self.answer_waiting(slot, Status::DeadlineExceeded);
@@ -341,11 +344,16 @@ impl Server {
                 match admission::admit(&self.scratch.loads, client, n, capacity) {
                     Admission::Admit => break true,
                     Admission::Overloaded => break false,
-                    Admission::Evict(heaviest) => self.evict(heaviest),
+                    // Nothing of the heaviest client left unstarted: its share is in service
+                    // already, so this client's share is taken from the queue's slack.
+                    Admission::Evict(heaviest) if !self.evict(heaviest) => break true,
+                    Admission::Evict(_) => {}
                 }
             };
             if admitted {
                 self.take_in(slot);
+            } else if admission::expired(received, patience, now) {
+                self.answer_waiting(slot, Status::Overloaded);
             } else if deadline.is_none() {
                 self.warnings.overloaded.warn(|| {
                     format!("overloaded: {n} groups refused, the queue holds {capacity} (max_queue_groups)")
@@ -353,6 +361,29 @@ impl Server {
                 self.answer_waiting(slot, Status::Overloaded);
             }
         }
+    }
+
+    /// Under sustained overload, how long the queue and the admission wait may be
+    /// (`overload_delay_ms`); `None` otherwise. Says so when the state changes.
+    fn overload_patience(&mut self, now: Instant) -> Option<Duration> {
+        let was = self.overloaded;
+        self.overloaded = self.pressure.update(now, self.ns_per_group);
+        let cut = self.config.overload_delay();
+        if self.overloaded != was && cut.is_some() {
+            let load = self.pressure.load().unwrap_or(0.0);
+            if self.overloaded {
+                self.warnings.overloaded.warn(|| {
+                    format!(
+                        "overloaded: clients offer {load:.1}x what the engine computes; queueing at most \
+                         {} ms of compute and refusing what cannot be admitted within it",
+                        self.config.overload_delay_ms
+                    )
+                });
+            } else {
+                info!("no longer overloaded: clients offer {load:.1}x what the engine computes");
+            }
+        }
+        cut.filter(|_| self.overloaded)
     }
 
     /// Copies every group of the waiting request in `slot` out, validates the copy, answers the
@@ -390,6 +421,7 @@ impl Server {
         for &(i, copy) in &self.scratch.valid {
             self.queue.enqueue(slot, usize::from(i), copy);
         }
+        self.queue.tag(slot);
         self.stats.count(Status::Overloaded, refused as u64);
         if let Some(first) = first_invalid {
             self.stats.count(Status::Invalid, invalid as u64);
@@ -419,18 +451,21 @@ impl Server {
         self.send_if_complete(slot);
     }
 
-    /// Makes room: the newest queued request of `client` is answered `overloaded`.
-    fn evict(&mut self, client: u128) {
-        let Some(slot) = self.queue.newest_of(client) else { return };
+    /// Makes room: the newest queued request of `client` not yet started is answered
+    /// `overloaded`. Returns whether there was one.
+    fn evict(&mut self, client: u128) -> bool {
+        let Some(slot) = self.queue.newest_unstarted_of(client) else { return false };
         let n = self.answer_pending(slot, Status::Overloaded);
         self.stats.count(Status::Overloaded, n);
         self.warnings.overloaded.warn(|| {
             format!("overloaded: {n} queued groups of client {client:032x} pushed out for a client under its share")
         });
         self.send_if_complete(slot);
+        true
     }
 
-    /// One batch: drop what nobody waits for, shed what is too old, compute the next batch.
+    /// One batch: drop what nobody waits for, shed what is too old (a request already in compute
+    /// only past its client's budget), compute the next batch.
     fn serve_batch(&mut self) {
         let now = Instant::now();
         for slot in 0..self.queue.capacity() {
@@ -439,7 +474,9 @@ impl Server {
                 // The client is gone or dropped the request: not computed for.
                 self.queue.remove(slot);
                 self.stats.status.responses_lost += 1;
-            } else if self.queue.pending(slot) > 0 && admission::expired(held.received, held.deadline, now) {
+            } else if self.queue.pending(slot) > 0
+                && admission::expired(held.received, self.queue.limit(slot), now)
+            {
                 let n = self.answer_pending(slot, Status::DeadlineExceeded);
                 self.stats.count(Status::DeadlineExceeded, n);
                 self.send_if_complete(slot);
@@ -454,8 +491,9 @@ impl Server {
         );
         let s = &mut self.scratch;
         self.queue.candidates(&mut s.candidates);
-        self.after =
-            admission::plan_batch(&mut s.candidates, limit, self.after, &mut s.clients, &mut s.takes);
+        if let Some(start) = admission::plan_batch(&mut s.candidates, limit, &mut s.takes) {
+            self.queue.advance(start);
+        }
         s.batch.clear();
         for take in &s.takes {
             for _ in 0..take.groups {
