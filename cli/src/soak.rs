@@ -177,12 +177,9 @@ fn summary(r: &Report, after: Option<probe::Sample>) {
     let a = &t.accepted_latency;
     let [cpu, steal] = t.cpu.cells();
     println!(
-        "requests with every group ok: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; daemon CPU {} %, steal {} ms",
-        a.p50_ms,
-        a.p99_ms,
-        a.max_ms,
-        cpu,
-        steal
+        "{} requests with every group ok: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; {} with only some; \
+         daemon CPU {} %, steal {} ms",
+        t.accepted, a.p50_ms, a.p99_ms, a.max_ms, t.partial, cpu, steal
     );
     if let (Some(b), Some(a)) = (r.daemon_before, after) {
         let mb = |kb: u64| kb as f64 / 1024.0;

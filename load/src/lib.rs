@@ -75,6 +75,8 @@ struct Tally {
     latencies_ns: Vec<u64>,
     /// Of the answered requests, those with every group `ok` (accepted, not shed).
     accepted_ns: Vec<u64>,
+    /// Answered requests with some groups `ok` and some not (computed in part, then shed).
+    partial: u64,
 }
 
 impl Tally {
@@ -181,6 +183,7 @@ fn merge(total: &mut Tally, t: Tally) {
     }
     total.latencies_ns.extend(t.latencies_ns);
     total.accepted_ns.extend(t.accepted_ns);
+    total.partial += t.partial;
 }
 
 struct InFlight {
@@ -306,8 +309,10 @@ impl<'a> ClientLoop<'a> {
                     if let Some(mut t) = lock() {
                         t.answered += 1;
                         t.latencies_ns.push(latency.as_nanos() as u64);
-                        if statuses[Status::Ok as usize] == groups as u64 {
-                            t.accepted_ns.push(latency.as_nanos() as u64);
+                        match statuses[Status::Ok as usize] {
+                            0 => {}
+                            n if n == groups as u64 => t.accepted_ns.push(latency.as_nanos() as u64),
+                            _ => t.partial += 1,
                         }
                         for (a, b) in t.groups_by_status.iter_mut().zip(statuses) {
                             *a += b;

@@ -82,6 +82,9 @@ pub struct Row {
     pub latency: Latency,
     /// The same over the requests whose every group came back `ok`.
     pub accepted_latency: Latency,
+    /// Answered requests with every group `ok`, and with only some.
+    pub accepted: u64,
+    pub partial: u64,
     /// The daemon at the end of the row (absent when its pid is unknown or it exited).
     pub daemon: Option<Sample>,
     /// The daemon's CPU share and the machine's steal time during the row.
@@ -104,6 +107,8 @@ impl Row {
             failed: tally.failures,
             groups_by_status: tally.groups_by_status,
             latency: Latency::of(&mut tally.latencies_ns),
+            accepted: tally.accepted_ns.len() as u64,
+            partial: tally.partial,
             accepted_latency: Latency::of(&mut tally.accepted_ns),
             daemon: pid.and_then(probe::sample),
             cpu,

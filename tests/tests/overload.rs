@@ -1,7 +1,13 @@
-//! Overload: two processes flood the daemon with 64-group requests while a well-behaved client
-//! sends one group at 10 Hz. Every group is answered `ok`, `overloaded` or `deadline_exceeded`;
-//! the well-behaved client, under its fair share, is never refused; the daemon's memory stays
-//! within its 64 MB budget; requests with a short budget are shed, not answered late.
+//! Overload.
+//!
+//! - Two processes flood the daemon with 64-group requests while a well-behaved client sends one
+//!   group at 10 Hz. Every group is answered `ok`, `overloaded` or `deadline_exceeded`; the
+//!   well-behaved client, under its fair share, is never refused; the daemon's memory stays
+//!   within its 64 MB budget; requests with a short budget are shed, not answered late.
+//! - Four equal open-loop clients offer several times what the engine computes (32-group
+//!   requests at 80 Hz each, more than the engine's cost per group allows). Requests are served
+//!   whole, one after another: almost every answer is all `ok` or all refused, very few are
+//!   computed in part and then shed (what round robin in small slices did to every request).
 //!
 //! Latencies are printed beside the unloaded ones of the same run (not asserted: the machine is
 //! shared). Short: 10 s of flood. Long (`LANECAST_LONG=1`): 5 min (`LANECAST_FLOOD_SECS`).
@@ -10,6 +16,7 @@
 use std::time::{Duration, Instant};
 
 use lanecast_client::{Client, ClientConfig};
+use lanecast_load::{LoadConfig, Row};
 use lanecast_schema::Status;
 use lanecast_system_tests::{
     client_exe, daemon_exe, highway_group, scale, unique_service, ChildClient, Daemon,
@@ -103,4 +110,54 @@ fn a_flood_is_shed_fairly_within_bounded_memory() {
         "the flood was shed: {g:?}"
     );
     assert!(peak.rss_kb <= 64 * 1024, "peak RSS {peak:?}");
+}
+
+#[test]
+fn equal_clients_beyond_capacity_get_whole_answers() {
+    let daemon = Daemon::spawn(daemon_exe!(), &unique_service("equal"), &[]);
+    let secs = scale("LANECAST_FLOOD_SECS", 10, 300);
+    let load = |rate_hz: f64, secs: u64| LoadConfig {
+        client: daemon.client_config(),
+        clients: 4,
+        rate_hz,
+        groups: 32,
+        duration: Duration::from_secs(secs),
+        interval: Duration::from_secs(secs.min(60)),
+        timeout: Duration::from_secs(5),
+        warmup_rounds: 0,
+        ..LoadConfig::default()
+    };
+    let unloaded = lanecast_load::run(&load(2.0, 5), Some(daemon.pid()), |_| {});
+    let flood = lanecast_load::run(&load(80.0, secs), Some(daemon.pid()), |_| {});
+    println!("{}", Row::HEADER);
+    println!("unloaded {}\nflood    {}", unloaded.total.line(), flood.total.line());
+    let (t, u) = (&flood.total, &unloaded.total);
+    println!(
+        "requests with every group ok: unloaded {} (p99 {:.1} ms), under the flood {} (p99 {:.1} ms); \
+         {} computed in part; peak RSS {:?} kB",
+        u.accepted,
+        u.accepted_latency.p99_ms,
+        t.accepted,
+        t.accepted_latency.p99_ms,
+        t.partial,
+        flood.peak_rss_kb
+    );
+    assert_eq!(t.failed.crossed, 0, "answers crossed between requests or clients");
+    let g = t.groups_by_status;
+    assert_eq!(
+        g[Status::Invalid as usize] + g[Status::ModelNotReady as usize] + g[Status::Internal as usize],
+        0
+    );
+    assert!(
+        g[Status::Overloaded as usize] + g[Status::DeadlineExceeded as usize] > 0,
+        "not overloaded: {g:?}"
+    );
+    assert!(t.accepted > 0, "nothing got through: {g:?}");
+    assert!(
+        t.partial * 10 <= t.answered,
+        "{} of {} answers computed in part, then shed",
+        t.partial,
+        t.answered
+    );
+    assert!(flood.peak_rss_kb.unwrap() <= 64 * 1024, "peak RSS {:?} kB", flood.peak_rss_kb);
 }
