@@ -61,6 +61,12 @@ fn print_table(service: &str, s: &DaemonStatus) {
         us(s.latency_max_ns)
     );
     println!("  compute (us)      p50 {:.1}  p99 {:.1}", us(s.compute_p50_ns), us(s.compute_p99_ns));
+    println!(
+        "  offered load      {:.2} of what the engine computes{}; overload episodes {}",
+        f64::from(s.offered_load_permille) / 1e3,
+        if s.overloaded != 0 { " (overloaded now)" } else { "" },
+        s.overload_episodes
+    );
     println!("  reloads           {} (failed {})", s.reloads, s.reload_failures);
     if !s.last_reload_error.is_empty() {
         println!("  last reload error {}", s.last_reload_error.text());

@@ -208,6 +208,9 @@ pub fn status_to_json(s: &DaemonStatus) -> Value {
         "reloads": s.reloads,
         "reload_failures": s.reload_failures,
         "last_reload_error": s.last_reload_error.text(),
+        "overload_episodes": s.overload_episodes,
+        "offered_load": f64::from(s.offered_load_permille) / 1e3,
+        "overloaded": s.overloaded != 0,
     })
 }
 

@@ -92,6 +92,24 @@ impl Collector for StatusCollector {
             s.reload_failures,
         )?;
         gauge(&mut e, "lanecast_connected_clients", "Client connections.", f64::from(s.connected_clients))?;
+        counter(
+            &mut e,
+            "lanecast_overload_episodes",
+            "Times the daemon entered sustained overload (queue cut to overload_delay_ms).",
+            s.overload_episodes,
+        )?;
+        gauge(
+            &mut e,
+            "lanecast_overloaded",
+            "1 while clients offer more than the engine computes, else 0.",
+            f64::from(s.overloaded),
+        )?;
+        gauge(
+            &mut e,
+            "lanecast_offered_load",
+            "Groups offered per second times the compute cost per group (1 = the engine busy all the time).",
+            f64::from(s.offered_load_permille) / 1e3,
+        )?;
         gauge(
             &mut e,
             "lanecast_uptime_seconds",

@@ -51,6 +51,10 @@ fn metrics_are_scraped_in_prometheus_text_format() {
     assert_eq!(sample(&scrape, "lanecast_requests_total"), Some(requests as f64));
     assert_eq!(sample(&scrape, "lanecast_groups_total{status=\"invalid\"}"), Some(0.0));
     assert_eq!(sample(&scrape, "lanecast_connected_clients"), Some(1.0));
+    // 20 small requests one after another are no overload.
+    assert_eq!(sample(&scrape, "lanecast_overloaded"), Some(0.0));
+    assert_eq!(sample(&scrape, "lanecast_overload_episodes_total"), Some(0.0));
+    assert!(sample(&scrape, "lanecast_offered_load").is_some_and(|l| (0.0..1.0).contains(&l)), "{scrape}");
     let count = sample(&scrape, "lanecast_request_latency_seconds_count").unwrap();
     assert_eq!(count, requests as f64, "one latency sample per request");
     assert_eq!(sample(&scrape, "lanecast_request_latency_seconds_bucket{le=\"+Inf\"}"), Some(count));

@@ -37,7 +37,7 @@ extern "C" {
     typedef char LANECAST_CAT_(lanecast_static_assert_, __LINE__)[(cond) ? 1 : -1]
 #endif
 
-#define LANECAST_PROTOCOL_VERSION 3
+#define LANECAST_PROTOCOL_VERSION 4
 #define LANECAST_T_MAX 32
 #define LANECAST_F_MAX 50
 #define LANECAST_N_NODES 9
@@ -187,6 +187,9 @@ typedef struct lanecast_daemon_status {
     uint64_t reloads;         /* weights reloads swapped in (SIGHUP, `lanecast reload`) */
     uint64_t reload_failures; /* reloads refused: the old model kept serving */
     char last_reload_error[256]; /* NUL-terminated UTF-8; empty when the last reload succeeded */
+    uint64_t overload_episodes;     /* times the daemon entered sustained overload */
+    uint32_t offered_load_permille; /* offered load, 1000 = what the engine computes */
+    uint32_t overloaded;            /* 1 while in sustained overload */
 } lanecast_daemon_status;
 
 /* Layout pins: the same numbers as the Rust types (checked again at run time through
@@ -200,9 +203,10 @@ LANECAST_STATIC_ASSERT(sizeof(lanecast_mode_trajectory) == 1008, "ModeTrajectory
 LANECAST_STATIC_ASSERT(sizeof(lanecast_prediction) == 11440, "Prediction layout");
 LANECAST_STATIC_ASSERT(offsetof(lanecast_prediction, lateral) == 96, "Prediction.lateral offset");
 LANECAST_STATIC_ASSERT(offsetof(lanecast_prediction, modes) == 2296, "Prediction.modes offset");
-LANECAST_STATIC_ASSERT(sizeof(lanecast_daemon_status) == 480, "DaemonStatus layout");
+LANECAST_STATIC_ASSERT(sizeof(lanecast_daemon_status) == 496, "DaemonStatus layout");
 LANECAST_STATIC_ASSERT(offsetof(lanecast_daemon_status, latency_p50_ns) == 152, "DaemonStatus.latency offset");
 LANECAST_STATIC_ASSERT(offsetof(lanecast_daemon_status, last_reload_error) == 224, "DaemonStatus.last_reload_error offset");
+LANECAST_STATIC_ASSERT(offsetof(lanecast_daemon_status, overload_episodes) == 480, "DaemonStatus.overload_episodes offset");
 
 typedef struct lanecast_client lanecast_client;
 

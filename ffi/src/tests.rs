@@ -24,11 +24,12 @@ fn layouts_match_the_c_header() {
     assert_eq!(size_of::<Prediction>(), 11440);
     assert_eq!(offset_of!(Prediction, lateral), 96);
     assert_eq!(offset_of!(Prediction, modes), 2296);
-    assert_eq!(size_of::<DaemonStatus>(), 480);
+    assert_eq!(size_of::<DaemonStatus>(), 496);
     assert_eq!(offset_of!(DaemonStatus, groups_by_status), 56);
     assert_eq!(offset_of!(DaemonStatus, latency_p50_ns), 152);
     assert_eq!(offset_of!(DaemonStatus, max_batch), 192);
     assert_eq!(offset_of!(DaemonStatus, last_reload_error), 224);
+    assert_eq!(offset_of!(DaemonStatus, overload_episodes), 480);
 }
 
 /// Every code of the Rust table is defined in the header with the same value, and

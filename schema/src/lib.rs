@@ -22,7 +22,7 @@ pub use service::{
 pub use validate::{ModelLimits, ValidationError};
 
 /// Bumped whenever a wire type changes layout or meaning.
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 /// History steps a group can carry (3 s at 10 Hz plus the current step fits).
 pub const T_MAX: usize = 32;
 /// Future steps a prediction can carry (5 s at 10 Hz fits).

@@ -176,6 +176,14 @@ pub struct DaemonStatus {
     pub reload_failures: u64,
     /// Why the last reload failed; empty when it succeeded or none was tried.
     pub last_reload_error: StatusText,
+    /// Times the daemon entered sustained overload (clients offering more than the engine
+    /// computes, for longer than a burst), when it cuts its queue to `overload_delay_ms`.
+    pub overload_episodes: u64,
+    /// The load clients offered in the last measured window, in thousandths of what the engine
+    /// computes (1000 = busy all the time; 0 until measured).
+    pub offered_load_permille: u32,
+    /// 1 while the daemon is in sustained overload, else 0.
+    pub overloaded: u32,
 }
 
 /// Bytes of [`StatusText`].

@@ -129,9 +129,15 @@ fn equal_clients_beyond_capacity_get_whole_answers() {
     };
     let unloaded = lanecast_load::run(&load(2.0, 5), Some(daemon.pid()), |_| {});
     let flood = lanecast_load::run(&load(80.0, secs), Some(daemon.pid()), |_| {});
+    let record = lanecast_client::read_status(&daemon.service, TIMEOUT).unwrap();
     println!("{}", Row::HEADER);
     println!("unloaded {}\nflood    {}", unloaded.total.line(), flood.total.line());
     let (t, u) = (&flood.total, &unloaded.total);
+    println!(
+        "daemon: {} overload episode(s), offered load at the end {:.2}",
+        record.overload_episodes,
+        f64::from(record.offered_load_permille) / 1e3
+    );
     println!(
         "requests with every group ok: unloaded {} (p99 {:.1} ms), under the flood {} (p99 {:.1} ms); \
          {} computed in part; peak RSS {:?} kB",
@@ -153,6 +159,7 @@ fn equal_clients_beyond_capacity_get_whole_answers() {
         "not overloaded: {g:?}"
     );
     assert!(t.accepted > 0, "nothing got through: {g:?}");
+    assert!(record.overload_episodes >= 1, "the daemon never saw the flood as overload: {record:?}");
     assert!(
         t.partial * 10 <= t.answered,
         "{} of {} answers computed in part, then shed",

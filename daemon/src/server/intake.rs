@@ -167,6 +167,7 @@ impl Server {
         if self.overloaded != was && cut.is_some() {
             let load = self.pressure.load().unwrap_or(0.0);
             if self.overloaded {
+                self.stats.status.overload_episodes += 1;
                 self.warnings.overloaded.warn(|| {
                     format!(
                         "overloaded: clients offer {load:.1}x what the engine computes; queueing at most \
@@ -178,6 +179,9 @@ impl Server {
                 info!("no longer overloaded: clients offer {load:.1}x what the engine computes");
             }
         }
+        self.stats.status.overloaded = u32::from(self.overloaded);
+        self.stats.status.offered_load_permille =
+            self.pressure.load().map_or(0, |l| (l * 1e3).round().clamp(0.0, f64::from(u32::MAX)) as u32);
         cut.filter(|_| self.overloaded)
     }
 
