@@ -67,19 +67,21 @@ pub fn capacity(max_queue_groups: usize, max_delay: Option<Duration>, ns_per_gro
 }
 
 /// Groups in the next batch: `max_batch`, or when other clients may be waiting (`shared`), no
-/// more than the forward pass computes in `slice` at the measured `ns_per_group` (at least one).
+/// more than the forward pass computes in `slice` at the measured `ns_per_group`, but at least
+/// one group per compute thread (a one-group batch leaves the second thread idle).
 /// A forward pass is not interrupted, so a short request that arrives during one waits for it:
 /// the slice bounds that wait, at little cost in throughput where the cost per group hardly
 /// falls with the batch size.
 pub fn batch_limit(
     max_batch: usize,
+    threads: usize,
     shared: bool,
     slice: Option<Duration>,
     ns_per_group: Option<f64>,
 ) -> usize {
     match (shared, slice, ns_per_group) {
         (true, Some(slice), Some(cost)) if cost > 0.0 => {
-            ((slice.as_nanos() as f64 / cost) as usize).clamp(1, max_batch)
+            ((slice.as_nanos() as f64 / cost) as usize).clamp(threads.clamp(1, max_batch), max_batch)
         }
         _ => max_batch,
     }
@@ -283,12 +285,16 @@ mod tests {
     fn batches_are_sliced_only_when_shared() {
         let slice = Some(Duration::from_millis(10));
         // 1 ms per group: 10 groups fit a 10 ms slice.
-        assert_eq!(batch_limit(64, true, slice, Some(1e6)), 10);
-        assert_eq!(batch_limit(64, false, slice, Some(1e6)), 64);
-        assert_eq!(batch_limit(64, true, slice, Some(1e8)), 1);
-        assert_eq!(batch_limit(64, true, slice, Some(1e3)), 64);
-        assert_eq!(batch_limit(64, true, None, Some(1e6)), 64);
-        assert_eq!(batch_limit(64, true, slice, None), 64);
+        assert_eq!(batch_limit(64, 1, true, slice, Some(1e6)), 10);
+        assert_eq!(batch_limit(64, 1, false, slice, Some(1e6)), 64);
+        assert_eq!(batch_limit(64, 1, true, slice, Some(1e8)), 1);
+        assert_eq!(batch_limit(64, 1, true, slice, Some(1e3)), 64);
+        assert_eq!(batch_limit(64, 1, true, None, Some(1e6)), 64);
+        assert_eq!(batch_limit(64, 1, true, slice, None), 64);
+        // Two compute threads get at least a group each; never more than max_batch.
+        assert_eq!(batch_limit(64, 2, true, slice, Some(1e8)), 2);
+        assert_eq!(batch_limit(64, 2, true, slice, Some(1e6)), 10);
+        assert_eq!(batch_limit(1, 2, true, slice, Some(1e8)), 1);
     }
 
     #[test]

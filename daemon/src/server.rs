@@ -259,6 +259,7 @@ impl Server {
         let shared = self.ports.connected_clients() > 1;
         let limit = admission::batch_limit(
             self.config.max_batch,
+            self.config.compute_threads,
             shared,
             self.config.batch_slice(),
             self.ns_per_group,
