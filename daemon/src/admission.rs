@@ -140,6 +140,11 @@ impl Pressure {
         self.overloaded
     }
 
+    /// Whether the daemon counted as overloaded at the last closed window.
+    pub fn overloaded(&self) -> bool {
+        self.overloaded
+    }
+
     /// The offered load of the last closed window (1 = what the engine computes), once measured.
     pub fn load(&self) -> Option<f64> {
         self.load

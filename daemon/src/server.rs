@@ -77,7 +77,6 @@ pub struct Server {
     ns_per_group: Option<f64>,
     /// Whether clients offer more than the engine computes.
     pressure: Pressure,
-    overloaded: bool,
     /// Where the reload thread offers a validated engine, if reloads are enabled.
     reload: Option<ReloadSlot>,
     // Held requests before the ports they came from, the ports before the housekeeping thread.
@@ -140,7 +139,6 @@ impl Server {
             last_status: Instant::now(),
             ns_per_group: None,
             pressure: Pressure::new(Instant::now()),
-            overloaded: false,
             reload: None,
             queue: Queue::new(held, per_request, config.max_queue_groups),
             ports,

@@ -161,12 +161,12 @@ impl Server {
     /// Under sustained overload, how long the queue and the admission wait may be
     /// (`overload_delay_ms`); `None` otherwise. Says so when the state changes.
     fn overload_patience(&mut self, now: Instant) -> Option<Duration> {
-        let was = self.overloaded;
-        self.overloaded = self.pressure.update(now, self.ns_per_group);
+        let was = self.pressure.overloaded();
+        let overloaded = self.pressure.update(now, self.ns_per_group);
         let cut = self.config.overload_delay();
-        if self.overloaded != was && cut.is_some() {
+        if overloaded != was && cut.is_some() {
             let load = self.pressure.load().unwrap_or(0.0);
-            if self.overloaded {
+            if overloaded {
                 self.stats.status.overload_episodes += 1;
                 self.warnings.overloaded.warn(|| {
                     format!(
@@ -179,10 +179,10 @@ impl Server {
                 info!("no longer overloaded: clients offer {load:.1}x what the engine computes");
             }
         }
-        self.stats.status.overloaded = u32::from(self.overloaded);
+        self.stats.status.overloaded = u32::from(overloaded);
         self.stats.status.offered_load_permille =
             self.pressure.load().map_or(0, |l| (l * 1e3).round().clamp(0.0, f64::from(u32::MAX)) as u32);
-        cut.filter(|_| self.overloaded)
+        cut.filter(|_| overloaded)
     }
 
     /// Copies every group of the waiting request in `slot` out, validates the copy, answers the
