@@ -64,6 +64,9 @@ pub struct Queue<H> {
     next_seq: u64,
     /// SFQ's virtual time: the start tag of the latest request a batch served.
     virtual_time: u64,
+    /// Each client's last finish tag while it is ahead of the virtual time, kept after its
+    /// requests are answered: a client that sends again at once queues behind what it got.
+    finishes: Vec<(u128, u64)>,
 }
 
 impl<H> Queue<H> {
@@ -82,6 +85,7 @@ impl<H> Queue<H> {
             queued: 0,
             next_seq: 0,
             virtual_time: 0,
+            finishes: Vec::with_capacity(max_requests),
         }
     }
 
@@ -149,18 +153,21 @@ impl<H> Queue<H> {
     }
 
     /// Gives the request in `slot` its fair-queueing tag for the groups it has queued, after
-    /// the queued requests of its client.
+    /// its client's last tagged request (answered or not, while ahead of the virtual time).
     pub fn tag(&mut self, slot: usize) {
         let groups = self.pending(slot);
         let Some(client) = self.held(slot).map(|h| h.client) else { return };
-        let last = self
-            .slots
-            .iter()
-            .filter_map(|s| s.held.as_ref())
-            .filter(|h| h.client == client)
-            .filter_map(|h| h.tag.map(|t| t.finish))
-            .max();
-        let tag = Tag::new(self.virtual_time, last, groups);
+        let entry = self.finishes.iter().position(|&(c, _)| c == client);
+        let tag = Tag::new(self.virtual_time, entry.map(|i| self.finishes[i].1), groups);
+        match entry {
+            Some(i) => self.finishes[i].1 = tag.finish,
+            // Full only with more clients than request slots: the client then starts at the
+            // virtual time, as one that was idle.
+            None if self.finishes.len() < self.finishes.capacity() => {
+                self.finishes.push((client, tag.finish))
+            }
+            None => {}
+        }
         if let Some(h) = self.held_mut(slot) {
             h.tag = Some(tag);
         }
@@ -169,6 +176,8 @@ impl<H> Queue<H> {
     /// Moves the virtual time to the start tag of a request a batch serves (it never goes back).
     pub fn advance(&mut self, start: u64) {
         self.virtual_time = self.virtual_time.max(start);
+        let now = self.virtual_time;
+        self.finishes.retain(|&(_, f)| f > now);
     }
 
     /// Whether some group of the request in `slot` has gone into a batch.
