@@ -29,6 +29,11 @@ pub struct Args {
     /// optimiser moments, schedule and best score); an error when there is none.
     #[arg(long)]
     pub resume: bool,
+    /// Start from these weights instead of a seeded initialisation (fine-tuning, e.g. the
+    /// shipped weights on recorded data): their parameters, feature statistics and log-sigma
+    /// clamps, with a fresh optimiser. `--preset` and `--ablation` must name the same network.
+    #[arg(long, value_name = "WEIGHTS")]
+    pub init: Option<PathBuf>,
 }
 
 /// Which network to train.
@@ -132,12 +137,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         val.len(),
         args.model.preset
     );
-    let opts = options(
-        &args.schedule,
-        args.out.clone(),
-        args.resume,
-        provenance(&args.cache, &args.model, &args.schedule),
-    );
+    let opts = TrainOptions {
+        init: args.init.clone(),
+        ..options(
+            &args.schedule,
+            args.out.clone(),
+            args.resume,
+            provenance(&args.cache, &args.model, &args.schedule),
+        )
+    };
     let summary = train_with_progress(&cfg, &train_set, &val, &opts)?;
     report_end(&summary, &opts)
 }
@@ -270,6 +278,7 @@ pub fn options(
         samples_per_epoch: s.samples_per_epoch,
         out_dir,
         resume,
+        init: None,
         provenance,
     }
 }

@@ -39,6 +39,9 @@ pub struct RunIdentity {
     /// Training samples (named so a different count is reported before the fingerprint) and an FNV-1a fingerprint of their (recording, target, frame) keys.
     pub data_count: usize,
     pub data_fingerprint: String,
+    /// The fingerprint of the weights the run started from (`--init`); absent for a seeded start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<String>,
 }
 
 /// The score of the best checkpoint so far: NLL-stage epochs beat MSE-stage ones (their
@@ -161,7 +164,7 @@ pub fn read_state(path: &Path) -> Result<Loaded, TrainError> {
 }
 
 /// The first field where `recorded` and `now` differ, as `path: recorded vs now`.
-pub fn first_difference(recorded: &RunIdentity, now: &RunIdentity) -> Option<String> {
+pub fn first_difference<T: Serialize>(recorded: &T, now: &T) -> Option<String> {
     let (a, b) = (serde_json::to_value(recorded).ok()?, serde_json::to_value(now).ok()?);
     diff("", &a, &b)
 }

@@ -5,6 +5,7 @@ pub mod calibrate;
 pub mod checkpoint;
 pub mod convert;
 pub mod eval;
+pub mod init;
 pub mod metrics;
 pub mod optim;
 pub mod source;

@@ -26,6 +26,7 @@ use crate::checkpoint::{
 };
 use crate::convert::{to_input, to_truth};
 use crate::eval::evaluate;
+use crate::init::InitWeights;
 use crate::optim::Adam;
 use crate::source::{fetch, SampleSource};
 
@@ -59,6 +60,9 @@ pub struct TrainOptions {
     pub out_dir: PathBuf,
     /// Continue the run in `out_dir` (an error when there is none).
     pub resume: bool,
+    /// Start from this weights file instead of a seeded initialisation (fine-tuning): its
+    /// parameters, feature statistics and log-sigma clamps, with a fresh optimiser.
+    pub init: Option<PathBuf>,
     /// Goes into the weights' metadata (data, commit, ...).
     pub provenance: BTreeMap<String, String>,
 }
@@ -76,6 +80,7 @@ impl Default for TrainOptions {
             samples_per_epoch: None,
             out_dir: PathBuf::from("runs/train"),
             resume: false,
+            init: None,
             provenance: BTreeMap::new(),
         }
     }
@@ -157,10 +162,12 @@ pub fn train(
         )));
     }
     std::fs::create_dir_all(&opts.out_dir).map_err(|source| io_err(&opts.out_dir, source))?;
+    let init = opts.init.as_deref().map(|p| InitWeights::read(p, cfg)).transpose()?;
+    let cfg = init.as_ref().map_or(cfg, |i| &i.config);
     let (fingerprint, stats) = scan(train)?;
-    let identity = identity(cfg, train.len(), fingerprint, opts);
+    let identity = identity(cfg, train.len(), fingerprint, opts, init.as_ref());
     let varmap = VarMap::new();
-    let (model, mut adam, mut state) = start(cfg, stats, opts, &varmap, identity)?;
+    let (model, mut adam, mut state) = start(cfg, stats, opts, &varmap, identity, init.as_ref())?;
     let eval_model = model.detached()?;
     let mut log = CsvLog::open(&opts.out_dir.join(files::LOG), state.epochs_done > 0)?;
     let started = Instant::now();
@@ -209,7 +216,7 @@ pub fn train(
             seconds: t0.elapsed().as_secs_f64(),
             best: is_best,
         };
-        let provenance = provenance(opts, epoch);
+        let provenance = provenance(opts, epoch, init.as_ref());
         if is_best {
             state.best = Some(candidate);
             write_atomic(&opts.out_dir.join(files::BEST), &served.to_safetensors_bytes(&provenance)?)?;
@@ -258,7 +265,13 @@ fn scan(train: &(impl SampleSource + ?Sized)) -> Result<(String, FeatureStats), 
 }
 
 /// The run's identity: the config, the options that shape the trajectory, and the data.
-fn identity(cfg: &GimtpConfig, count: usize, fingerprint: String, opts: &TrainOptions) -> RunIdentity {
+fn identity(
+    cfg: &GimtpConfig,
+    count: usize,
+    fingerprint: String,
+    opts: &TrainOptions,
+    init: Option<&InitWeights>,
+) -> RunIdentity {
     RunIdentity {
         config: cfg.clone(),
         loss: opts.loss.clone(),
@@ -270,16 +283,19 @@ fn identity(cfg: &GimtpConfig, count: usize, fingerprint: String, opts: &TrainOp
         samples_per_epoch: opts.samples_per_epoch,
         data_count: count,
         data_fingerprint: fingerprint,
+        init: init.map(|i| i.fingerprint.clone()),
     }
 }
 
-/// A fresh seeded model with `stats` of the training inputs, or the resume point.
+/// A fresh seeded model with `stats` of the training inputs, the `--init` weights with their
+/// own statistics (the network was trained on them), or the resume point.
 fn start(
     cfg: &GimtpConfig,
     stats: FeatureStats,
     opts: &TrainOptions,
     varmap: &VarMap,
     identity: RunIdentity,
+    init: Option<&InitWeights>,
 ) -> Result<(Gimtp, Adam, TrainState), TrainError> {
     let path = opts.out_dir.join(files::STATE);
     if !opts.resume {
@@ -289,7 +305,10 @@ fn start(
                 opts.out_dir.display()
             )));
         }
-        let model = Gimtp::init_trainable(cfg, opts.seed, varmap)?.with_feature_stats(stats)?;
+        let model = match init {
+            Some(init) => init.trainable(varmap)?,
+            None => Gimtp::init_trainable(cfg, opts.seed, varmap)?.with_feature_stats(stats)?,
+        };
         let adam = Adam::new(varmap, opts.learning_rate)?;
         let state = TrainState {
             epochs_done: 0,
@@ -385,8 +404,11 @@ fn clip_gradients(grads: &mut GradStore, adam: &Adam, max_norm: f64) -> Result<(
     Ok(())
 }
 
-fn provenance(opts: &TrainOptions, epoch: usize) -> BTreeMap<String, String> {
+fn provenance(opts: &TrainOptions, epoch: usize, init: Option<&InitWeights>) -> BTreeMap<String, String> {
     let mut p = opts.provenance.clone();
+    if let Some(init) = init {
+        p.insert("init".into(), init.describe());
+    }
     p.insert("epoch".into(), epoch.to_string());
     p.insert("seed".into(), opts.seed.to_string());
     p.insert("epochs_planned".into(), opts.epochs.to_string());

@@ -207,6 +207,49 @@ fn resume_refuses_what_it_cannot_honour() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `init` starts from a weights file: at a zero learning rate the saved weights are the file's
+/// bit for bit, with its feature statistics (not those of the new data) and its calibrated
+/// log-sigma clamps; another network is refused with the differing field, and a resume must
+/// name the same file.
+#[test]
+fn fine_tuning_starts_from_the_init_weights() {
+    force_single_thread();
+    let dir = scratch("init");
+    let base = options(dir.join("base"), 1);
+    run(&base).expect("base run");
+    let best = Gimtp::from_file(base.out_dir.join(files::BEST)).expect("best");
+    let calibrated = best.with_sigma_scale(1.3).expect("scale");
+    let file = dir.join("calibrated.safetensors");
+    std::fs::write(&file, calibrated.to_safetensors_bytes(&Default::default()).expect("bytes"))
+        .expect("write");
+
+    let (train_set, val) = data();
+    let half = &train_set[..train_set.len() / 2];
+    let still =
+        TrainOptions { init: Some(file.clone()), learning_rate: 0.0, ..options(dir.join("still"), 1) };
+    train(&GimtpConfig::small(), half, val, &still, &mut quiet).expect("fine-tune");
+    let last = still.out_dir.join(files::LAST);
+    assert!(param_bits(&file) == param_bits(&last), "a zero learning rate keeps the init weights");
+    let tuned = Gimtp::from_file(&last).expect("last");
+    assert_eq!(tuned.feature_stats(), calibrated.feature_stats());
+    assert_eq!(tuned.config(), calibrated.config());
+    assert!(tuned.provenance()["init"].contains("calibrated.safetensors"), "{:?}", tuned.provenance());
+
+    let wider = GimtpConfig { mlp_v: 128, ..GimtpConfig::small() };
+    let other = TrainOptions { init: Some(file.clone()), ..options(dir.join("wider"), 1) };
+    let err = train(&wider, half, val, &other, &mut quiet).expect_err("another network");
+    assert!(err.to_string().contains("`mlp_v` is 64 in the file and 128 now"), "{err}");
+
+    // The same network in another file (its provenance differs): a resume must not switch.
+    let copy = dir.join("copy.safetensors");
+    let note = [("note".to_string(), "copy".to_string())].into();
+    std::fs::write(&copy, calibrated.to_safetensors_bytes(&note).expect("bytes")).expect("write");
+    let swapped = TrainOptions { init: Some(copy), resume: true, epochs: 2, ..still.clone() };
+    let err = train(&GimtpConfig::small(), half, val, &swapped, &mut quiet).expect_err("another init file");
+    assert!(err.to_string().contains("`init` is"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// An observer that stops the run mid-epoch leaves the last finished epoch on disk.
 #[test]
 fn an_interrupted_epoch_leaves_the_last_finished_one() {
