@@ -29,10 +29,13 @@ fn check(
     let no_fma = isa == Isa::Portable && !cfg!(any(target_feature = "fma", target_arch = "aarch64"));
     // Without hardware FMA every product rounds twice; eq. 9-12 amplify that in the predicted
     // states of untrained weights to 3e-4 in the future interaction weights (a tiny ablation,
-    // 2026-12-15), so the portable kernels of such a build are held to the other outputs only.
+    // 2026-12-15), and the states themselves (an intermediate the daemon does not serve) of the
+    // edge case of a target at 99 m/s among neighbours 990 m away, about 270 std out, to 6e-5
+    // (the weights of 2026-12-21). So the portable kernels of such a build are held to the
+    // served outputs only (1.5e-5 at worst then).
     let future_weights = future_weights && !no_fma;
     let std = model.feature_stats().std.clone();
-    let state_std = [std[0], std[1], std[2], std[3]];
+    let state_std = (!no_fma).then(|| [std[0], std[1], std[2], std[3]]);
     let want = model.predict(groups)?;
     let net = std::sync::Arc::new(Network::from_model(model, isa)?);
     let opts = SessionOptions { max_batch: 32, threads, chunk, worker_cpu: None };

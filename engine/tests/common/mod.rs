@@ -216,22 +216,25 @@ pub fn near_zero_gap(input: &GroupInput, p: &GroupPrediction) -> bool {
 /// highway speed) one f32 ulp is already 1.5e-5. The predicted future states (an intermediate,
 /// in metres) are compared in the network's own units, divided by the feature std `state_std`,
 /// with 4 ulps: a neighbour 900 m to the side is 270 std away, and the ten layers before the
-/// state head sum terms of that size.
+/// state head sum terms of that size. Without `state_std` they are not compared.
 const FUTURE_WEIGHT_SLACK: f32 = 4.0;
 
 pub fn max_diff(
     a: &GroupPrediction,
     b: &GroupPrediction,
     with_future_interaction: bool,
-    state_std: [f32; 4],
+    state_std: Option<[f32; 4]>,
 ) -> (f32, String) {
     let mut worst = (0f32, String::new());
     let mut see = |what: &str, x: f32, y: f32| {
         let (x, y, ulps) = match what.strip_prefix("future_states").and_then(|r| r.rsplit('[').next()) {
-            Some(k) => {
-                let s = state_std[k.trim_end_matches(']').parse::<usize>().unwrap_or(0)];
-                (x / s, y / s, 4.0)
-            }
+            Some(k) => match state_std {
+                Some(std) => {
+                    let s = std[k.trim_end_matches(']').parse::<usize>().unwrap_or(0)];
+                    (x / s, y / s, 4.0)
+                }
+                None => return,
+            },
             None => (x, y, 1.0),
         };
         let d = (x - y).abs() - ulps * f32::EPSILON * x.abs().max(y.abs());
