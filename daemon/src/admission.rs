@@ -155,6 +155,12 @@ impl Pressure {
         self.window_groups += groups as u64;
     }
 
+    /// Takes back groups counted by [`Pressure::offer`] that validation rejected: they cost no
+    /// compute, so a client sending invalid groups does not make the daemon look overloaded.
+    pub fn withdraw(&mut self, groups: usize) {
+        self.window_groups = self.window_groups.saturating_sub(groups as u64);
+    }
+
     /// Counts the start of a request's compute after `wait` in the daemon, while several clients
     /// are served.
     pub fn started(&mut self, wait: Duration) {
@@ -375,6 +381,24 @@ mod tests {
         assert!(!expired(t0, None, later));
         // A clock read before `received` (another thread's instant) is not an expiry.
         assert!(!expired(later, daemon, t0));
+    }
+
+    /// Requests of one valid group and 31 invalid ones, as fast as the engine computes the valid
+    /// ones: the invalid groups cost nothing, so this is not overload.
+    #[test]
+    fn invalid_groups_are_not_offered_load() {
+        let t0 = Instant::now();
+        let ms = 1_000_000;
+        let mut p = Pressure::new(t0, Duration::from_millis(20));
+        for w in 1..=20u64 {
+            for _ in 0..100 {
+                p.offer(32);
+                p.withdraw(31);
+            }
+            p.computed(100, 100 * ms);
+            assert!(!p.update(t0 + Duration::from_millis(100 * w)), "window {w}: load {:?}", p.load());
+        }
+        assert!(p.load().is_some_and(|l| l <= 1.0), "{:?}", p.load());
     }
 
     #[test]

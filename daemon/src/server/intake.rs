@@ -221,6 +221,7 @@ impl Server {
             self.queue.enqueue(slot, usize::from(i), copy);
         }
         self.queue.tag(slot);
+        self.pressure.withdraw(invalid);
         self.stats.count(Status::Overloaded, refused as u64);
         if let Some(first) = first_invalid {
             self.stats.count(Status::Invalid, invalid as u64);
