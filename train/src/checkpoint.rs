@@ -165,11 +165,16 @@ pub fn read_state(path: &Path) -> Result<Loaded, TrainError> {
 
 /// The first field where `recorded` and `now` differ, as `path: recorded vs now`.
 pub fn first_difference<T: Serialize>(recorded: &T, now: &T) -> Option<String> {
-    let (a, b) = (serde_json::to_value(recorded).ok()?, serde_json::to_value(now).ok()?);
-    diff("", &a, &b)
+    first_difference_in("the checkpoint", recorded, now)
 }
 
-fn diff(path: &str, a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
+/// [`first_difference`] with `source` naming where `recorded` comes from ("the file", ...).
+pub fn first_difference_in<T: Serialize>(source: &str, recorded: &T, now: &T) -> Option<String> {
+    let (a, b) = (serde_json::to_value(recorded).ok()?, serde_json::to_value(now).ok()?);
+    diff(source, "", &a, &b)
+}
+
+fn diff(source: &str, path: &str, a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
     match (a, b) {
         (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
             let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
@@ -178,12 +183,12 @@ fn diff(path: &str, a: &serde_json::Value, b: &serde_json::Value) -> Option<Stri
             keys.into_iter().find_map(|k| {
                 let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
                 match (x.get(k), y.get(k)) {
-                    (Some(u), Some(v)) => diff(&p, u, v),
-                    (u, v) => Some(format!("`{p}` is {} in the checkpoint and {} now", show(u), show(v))),
+                    (Some(u), Some(v)) => diff(source, &p, u, v),
+                    (u, v) => Some(format!("`{p}` is {} in {source} and {} now", show(u), show(v))),
                 }
             })
         }
-        _ if a != b => Some(format!("`{path}` is {a} in the checkpoint and {b} now")),
+        _ if a != b => Some(format!("`{path}` is {a} in {source} and {b} now")),
         _ => None,
     }
 }

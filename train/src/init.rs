@@ -8,7 +8,7 @@ use lanecast_model::config::fnv1a64;
 use lanecast_model::weights::read_metadata;
 use lanecast_model::{Gimtp, GimtpConfig};
 
-use crate::checkpoint::first_difference;
+use crate::checkpoint::first_difference_in;
 use crate::trainer::TrainError;
 
 /// A weights file read once: the run's network is the file's.
@@ -34,8 +34,7 @@ impl InitWeights {
             log_sigma_max: config.log_sigma_max,
             ..requested.clone()
         };
-        if let Some(d) = first_difference(&config, &want) {
-            let d = d.replace("in the checkpoint", "in the file");
+        if let Some(d) = first_difference_in("the file", &config, &want) {
             return Err(named(&format!("not the network asked for: {d}")));
         }
         Ok(Self { path: path.to_path_buf(), fingerprint: format!("{:016x}", fnv1a64(&bytes)), bytes, config })
