@@ -4,13 +4,15 @@
 //! `g * L` rows of `N * C_h` floats, the `g * T` history rows first, then the `g * F`
 //! future-guided rows, so both encoders write their part in place and eq. 19's concatenation
 //! costs nothing; decoder rows are `(group, pass, step)` with pass 0 the fused trajectory.
+//! Inside the DGCN only present nodes have rows (`(group, step, present node)`, see
+//! [`StepNodes`]): an absent node's row is zero in every layer, so it is skipped, not computed.
 
 use lanecast_model::config::{CONTINUOUS_FEATURES, IN_FEATURES, N_NODES};
 use lanecast_model::fusion::M_CHANNELS;
 use lanecast_model::graph::{dynamic_adjacency, supports_into, Adj};
 use lanecast_model::NodeState;
 
-use crate::kernels::{DiffuseArgs, Epilogue, GemmArgs, GruArgs, Isa, LmulArgs, GRU_UNITS};
+use crate::kernels::{DiffuseArgs, Epilogue, GemmArgs, GruArgs, Isa, LmulArgs, StepNodes, GRU_UNITS};
 use crate::network::{Network, PASSES};
 use crate::packed::{pack_into, packed_len, Buf, Linear};
 use crate::session::{OutView, Staged};
@@ -26,6 +28,7 @@ pub(crate) struct Scratch {
     stacked: Buf,
     ha: Buf,
     hb: Buf,
+    hc: Buf,
     htil: Buf,
     v: Buf,
     projh: Buf,
@@ -42,6 +45,10 @@ pub(crate) struct Scratch {
     hout: Buf,
     d2h: Buf,
     raw: Buf,
+    nodes: Vec<StepNodes>,
+    rows: usize,
+    /// The column ranges of H~ of the nodes present somewhere in the chunk (the others are zero).
+    node_runs: Vec<[usize; 2]>,
     present_now: Vec<[bool; N]>,
     now: Vec<[NodeState; N]>,
     target_vel: Vec<[f32; 2]>,
@@ -61,6 +68,7 @@ impl Scratch {
             stacked: b(cap * t * N * s * ch.max(IN_FEATURES)),
             ha: b(cap * t * N * ch),
             hb: b(cap * t * N * ch),
+            hc: b(cap * t * N * ch),
             htil: b(cap * l * N * ch),
             v: b(cap * l * c.mlp_v),
             projh: b(cap * l * c.mlp_d1),
@@ -77,6 +85,9 @@ impl Scratch {
             hout: b(rows * net.gru_blocks * GRU_UNITS),
             d2h: b(rows * c.mlp_d2),
             raw: b(rows * 5),
+            nodes: vec![StepNodes::default(); cap * t],
+            rows: 0,
+            node_runs: Vec::with_capacity(N),
             present_now: vec![[false; N]; cap],
             now: vec![[NodeState::default(); N]; cap],
             target_vel: vec![[0.0; 2]; cap],
@@ -92,7 +103,24 @@ impl Scratch {
 // The BLAS shape of a GEMM call (sizes, pointers and strides); a struct would only rename them.
 #[allow(clippy::too_many_arguments)]
 fn gemm(isa: Isa, m: usize, a: *const f32, lda: usize, lin: &Linear, c: *mut f32, ldc: usize, ep: Epilogue) {
-    let args = GemmArgs { m, k: lin.k, n: lin.n, a, lda, b: lin.w.ptr(), c, ldc, ep };
+    gemm_k_runs(isa, m, a, lda, lin, c, ldc, ep, None);
+}
+
+/// [`gemm`] over the K ranges `k_runs` only (None: all of K).
+#[allow(clippy::too_many_arguments)]
+fn gemm_k_runs(
+    isa: Isa,
+    m: usize,
+    a: *const f32,
+    lda: usize,
+    lin: &Linear,
+    c: *mut f32,
+    ldc: usize,
+    ep: Epilogue,
+    k_runs: Option<&[[usize; 2]]>,
+) {
+    let (k_runs, k_run_count) = k_runs.map_or((std::ptr::null(), 0), |r| (r.as_ptr(), r.len()));
+    let args = GemmArgs { m, k: lin.k, n: lin.n, a, lda, b: lin.w.ptr(), c, ldc, ep, k_runs, k_run_count };
     // SAFETY: every caller passes buffers of the Scratch sized for these shapes in `new`.
     unsafe { isa.gemm(&args) }
 }
@@ -124,7 +152,8 @@ impl Network {
         self.decoder(s, staged, first, g, out);
     }
 
-    /// Features (normalised, masked), supports of every step and the current interactions.
+    /// Features of the present nodes (normalised, compact rows), supports of every step and the
+    /// current interactions.
     fn prepare(
         &self,
         s: &mut Scratch,
@@ -139,17 +168,22 @@ impl Network {
         let mean = &self.stats.mean;
         let x = s.x.as_mut_slice();
         let sup = s.sup.as_mut_slice();
+        let mut rows = 0;
         for b in 0..g {
             let hist = staged.history(first + b);
             for (step, nodes) in hist.iter().enumerate() {
-                for (n, node) in nodes.iter().enumerate() {
+                let mut sn = StepNodes { start: rows, ..StepNodes::default() };
+                for (n, node) in nodes.iter().enumerate().filter(|(_, node)| node.present) {
                     let feats = lanecast_model::batch::node_features(node);
-                    let mask = if node.present { 1.0 } else { 0.0 };
-                    let row = &mut x[((b * t + step) * N + n) * IN_FEATURES..][..IN_FEATURES];
+                    let row = &mut x[rows as usize * IN_FEATURES..][..IN_FEATURES];
                     for (k, v) in row.iter_mut().enumerate() {
-                        *v = (feats[k] - mean[k]) * (1.0 / self.stats.std[k]) * mask;
+                        *v = (feats[k] - mean[k]) * (1.0 / self.stats.std[k]);
                     }
+                    sn.nodes[sn.count as usize] = n as u8;
+                    sn.count += 1;
+                    rows += 1;
                 }
+                s.nodes[b * t + step] = sn;
                 let present = nodes.map(|n| n.present);
                 if step == t - 1 {
                     s.present_now[b] = present;
@@ -172,15 +206,27 @@ impl Network {
                 }
             }
         }
+        s.rows = rows as usize;
+        let mut any = [false; N];
+        for sn in &s.nodes[..g * t] {
+            sn.nodes[..sn.count as usize].iter().for_each(|&n| any[usize::from(n)] = true);
+        }
+        let ch = c.dgcn_hidden;
+        s.node_runs.clear();
+        for (n, _) in any.iter().enumerate().filter(|(_, on)| **on) {
+            match s.node_runs.last_mut() {
+                Some(run) if run[0] + run[1] == n * ch => run[1] += ch,
+                _ => s.node_runs.push([n * ch, ch]),
+            }
+        }
     }
 
-    /// One DGCN layer (eq. 13): diffuse by every support into the stacked layout, then one
-    /// matmul with all Theta.
+    /// One DGCN layer (eq. 13) on the present nodes' rows: diffuse by every support into the
+    /// stacked layout, then one matmul with all Theta.
     #[allow(clippy::too_many_arguments)]
     fn dgcn_layer(
         &self,
-        sup: *const f32,
-        stacked: *mut f32,
+        s: &mut Scratch,
         steps: usize,
         h: *const f32,
         c_in: usize,
@@ -189,23 +235,43 @@ impl Network {
         ep: Epilogue,
     ) {
         let ns = self.cfg.n_supports();
-        let d =
-            DiffuseArgs { steps, supports: ns, sup, h, ld_h: c_in, c: c_in, out: stacked, ld_out: ns * c_in };
-        // SAFETY: Scratch buffers sized in `new` for `steps <= cap * T`.
+        let stacked = s.stacked.mut_ptr();
+        let d = DiffuseArgs {
+            steps,
+            supports: ns,
+            sup: s.sup.ptr(),
+            nodes: s.nodes.as_ptr(),
+            h,
+            ld_h: c_in,
+            c: c_in,
+            out: stacked,
+            ld_out: ns * c_in,
+        };
+        // SAFETY: Scratch buffers sized in `new` for `steps <= cap * T`, and `s.rows` rows.
         unsafe { self.isa.diffuse(&d) };
-        gemm(self.isa, steps * N, stacked, ns * c_in, lin, out, self.cfg.dgcn_hidden, ep);
+        gemm(self.isa, s.rows, stacked, ns * c_in, lin, out, self.cfg.dgcn_hidden, ep);
     }
 
-    /// Eq. 14-16 on the features of the chunk: writes the output to `dst`.
+    /// Eq. 14-16 on the features of the chunk: writes the output to `dst` in `(group, step)`
+    /// rows of `N * C_h`, absent nodes zero.
     fn dgcn_stack(&self, s: &mut Scratch, g: usize, layers: &[Linear; 3], dst: *mut f32) {
         let steps = g * self.cfg.t_hist;
         let ch = self.cfg.dgcn_hidden;
-        let (sup, st, x) = (s.sup.ptr(), s.stacked.mut_ptr(), s.x.ptr());
-        let (ha, hb) = (s.ha.mut_ptr(), s.hb.mut_ptr());
-        self.dgcn_layer(sup, st, steps, x, IN_FEATURES, &layers[0], ha, Epilogue::NONE);
+        let (x, ha, hb, hc) = (s.x.ptr(), s.ha.mut_ptr(), s.hb.mut_ptr(), s.hc.mut_ptr());
+        self.dgcn_layer(s, steps, x, IN_FEATURES, &layers[0], ha, Epilogue::NONE);
         let residual = Epilogue { relu: true, post: ha, post_ld: ch, ..Epilogue::NONE };
-        self.dgcn_layer(sup, st, steps, ha, ch, &layers[1], hb, residual);
-        self.dgcn_layer(sup, st, steps, hb, ch, &layers[2], dst, Epilogue::NONE);
+        self.dgcn_layer(s, steps, ha, ch, &layers[1], hb, residual);
+        self.dgcn_layer(s, steps, hb, ch, &layers[2], hc, Epilogue::NONE);
+        // SAFETY: dst holds `steps` rows of N * C_h, disjoint from hc (which holds s.rows rows).
+        let dst = unsafe { std::slice::from_raw_parts_mut(dst, steps * N * ch) };
+        let hc = s.hc.as_slice();
+        for (row, sn) in dst.chunks_exact_mut(N * ch).zip(&s.nodes[..steps]) {
+            row.fill(0.0);
+            for (i, &n) in sn.nodes[..sn.count as usize].iter().enumerate() {
+                let src = (sn.start as usize + i) * ch;
+                row[usize::from(n) * ch..][..ch].copy_from_slice(&hc[src..src + ch]);
+            }
+        }
     }
 
     /// Eq. 17-19: the history encoder writes H~'s first g*T rows, the future-guided encoder
@@ -216,6 +282,7 @@ impl Network {
         let htil = s.htil.mut_ptr();
         self.dgcn_stack(s, g, &self.hist, htil);
         let Some(fw) = &self.future else { return };
+        // ha is free once the stack's last layer has run: it takes the full-layout output.
         let ha = s.ha.mut_ptr();
         self.dgcn_stack(s, g, &fw.dgcn, ha);
         for b in 0..g {
@@ -291,8 +358,10 @@ impl Network {
         let (t, f, l, nch) = (c.t_hist, c.f_fut, c.encoded_len(), N * c.dgcn_hidden);
         let isa = self.isa;
         let htil = s.htil.ptr();
-        gemm(isa, g * l, htil, nch, &self.mlp_v, s.v.mut_ptr(), c.mlp_v, with_bias(&self.mlp_v, true));
-        gemm(isa, g * l, htil, nch, &self.d1_h, s.projh.mut_ptr(), c.mlp_d1, Epilogue::NONE);
+        let runs = Some(&s.node_runs[..]);
+        let v_ep = with_bias(&self.mlp_v, true);
+        gemm_k_runs(isa, g * l, htil, nch, &self.mlp_v, s.v.mut_ptr(), c.mlp_v, v_ep, runs);
+        gemm_k_runs(isa, g * l, htil, nch, &self.d1_h, s.projh.mut_ptr(), c.mlp_d1, Epilogue::NONE, runs);
         let dv = c.mlp_v;
         for b in 0..g {
             let v = s.v.ptr();

@@ -7,8 +7,8 @@
 //! - [`Isa::gru_step`]: one GRU step (eq. 29) for every sequence, the hidden product and the
 //!   gates in one pass: its weight panels interleave the r, z and n columns of 16 hidden units,
 //!   so a tile holds all three gate pre-activations of the same units in registers.
-//! - [`Isa::diffuse`]: the supports of one step applied to the node features, written directly
-//!   in the (node, support * channel) layout of eq. 13's fused matmul (no permute copy).
+//! - [`Isa::diffuse`]: the supports of one step applied to the present nodes' features, written
+//!   directly in the (node, support * channel) layout of eq. 13's fused matmul (no permute copy).
 //! - [`Isa::lmul`]: a small left multiplication out = W X + b (the learned time maps).
 //! - [`Isa::softmax_rows`]: row-wise softmax with the vector exp.
 
@@ -62,6 +62,10 @@ pub(crate) struct GemmArgs {
     pub c: *mut f32,
     pub ldc: usize,
     pub ep: Epilogue,
+    /// The ranges `[start, len]` of K to sum over (`k_run_count` of them, ascending), or null:
+    /// all of K. Rows of B outside them meet zero columns of A (absent nodes) and are skipped.
+    pub k_runs: *const [usize; 2],
+    pub k_run_count: usize,
 }
 
 /// One GRU step over `rows` sequences: `h_out = GRU(x_proj, h_prev)`.
@@ -86,14 +90,25 @@ pub(crate) struct GruArgs {
     pub h_out: *mut f32,
 }
 
-/// Supports of `steps` graph steps applied to node features:
-/// `out[step*N + n, s*c + ch] = sum_m sup[step][s][n][m] * h[step*N + m, ch]`.
+/// The nodes present at one graph step, ascending, and the first of their rows in the compact
+/// layout (only present nodes have rows: absent ones are zero all through the DGCN, eq. 13).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct StepNodes {
+    pub start: u32,
+    pub count: u32,
+    pub nodes: [u8; N],
+}
+
+/// Supports of `steps` graph steps applied to the present nodes' features, rows compact:
+/// `out[row(n), s*c + ch] = sum_m sup[step][s][n][m] * h[row(m), ch]` over present `n`, `m`.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct DiffuseArgs {
     pub steps: usize,
     pub supports: usize,
     /// (steps, supports, N, N) row-major.
     pub sup: *const f32,
+    /// `steps` entries.
+    pub nodes: *const StepNodes,
     pub h: *const f32,
     pub ld_h: usize,
     pub c: usize,
@@ -127,7 +142,7 @@ const KC: usize = 256;
 
 /// One R x (NV vectors) tile over `kc` rows of K from `kc0`, at columns `col0..` of a packed
 /// panel (a tile covers the whole panel or, where registers are few, a part of it). Partial sums
-/// of earlier K blocks are in C; the epilogue runs with the last block.
+/// of earlier K blocks are in C unless `first`; the epilogue runs with the `last` block.
 #[inline(always)]
 unsafe fn gemm_tile<S: Simd, const R: usize, const NV: usize>(
     g: &GemmArgs,
@@ -135,11 +150,11 @@ unsafe fn gemm_tile<S: Simd, const R: usize, const NV: usize>(
     col0: usize,
     kc0: usize,
     kc: usize,
+    (first, last): (bool, bool),
 ) {
     let l = S::LANES;
     let (panel, in_panel) = (col0 / NR, col0 % NR);
     let ncols = (g.n - col0).min(NV * l);
-    let last = kc0 + kc == g.k;
     // SAFETY: rows row0..row0+R < m and the columns lie inside the buffers the caller described.
     unsafe {
         let a = g.a.add(row0 * g.lda + kc0);
@@ -148,7 +163,7 @@ unsafe fn gemm_tile<S: Simd, const R: usize, const NV: usize>(
         // LLVM keeps the accumulators in registers (loops over R were not unrolled for R > 8,
         // which left them on the stack).
         let mut acc = [[S::zero(); NV]; R];
-        if kc0 > 0 {
+        if !first {
             seq!(I in 0..15 {
                 if I < R {
                     for j in 0..NV {
@@ -245,27 +260,55 @@ macro_rules! with_rows {
 #[inline(always)]
 unsafe fn gemm_generic<S: Simd, const MR: usize, const NV: usize>(g: &GemmArgs) {
     debug_assert_eq!(NR % (NV * S::LANES), 0);
-    debug_assert!(g.k <= KC || !std::ptr::eq(g.ep.pre, g.c), "accumulating into C needs K <= KC");
+    let whole = [[0, g.k]];
+    let runs = if g.k_runs.is_null() {
+        &whole[..]
+    } else {
+        // SAFETY: the caller describes `k_run_count` runs at `k_runs`.
+        unsafe { std::slice::from_raw_parts(g.k_runs, g.k_run_count) }
+    };
+    // K blocks of at most KC; with no K at all, one empty block still stores the epilogue.
+    let blocks = runs.iter().map(|r| r[1].div_ceil(KC)).sum::<usize>().max(1);
+    debug_assert!(blocks == 1 || !std::ptr::eq(g.ep.pre, g.c), "accumulating into C needs one K block");
+    let mut done = 0;
+    for &[start, len] in runs {
+        let mut kc0 = start;
+        while kc0 < start + len {
+            let kc = KC.min(start + len - kc0);
+            // SAFETY: forwarded from the caller.
+            unsafe { gemm_block::<S, MR, NV>(g, kc0, kc, (done == 0, done + 1 == blocks)) };
+            done += 1;
+            kc0 += kc;
+        }
+    }
+    if done == 0 {
+        // SAFETY: as above.
+        unsafe { gemm_block::<S, MR, NV>(g, 0, 0, (true, true)) };
+    }
+}
+
+/// Every tile of C over the K rows `kc0..kc0 + kc`.
+#[inline(always)]
+unsafe fn gemm_block<S: Simd, const MR: usize, const NV: usize>(
+    g: &GemmArgs,
+    kc0: usize,
+    kc: usize,
+    first_last: (bool, bool),
+) {
     let width = NV * S::LANES;
     let tiles = g.n.div_ceil(width);
-    let full = g.m / MR;
-    let rem = g.m % MR;
+    let (full, rem) = (g.m / MR, g.m % MR);
     // SAFETY: forwarded from the caller (valid buffers for the described shapes).
     unsafe {
-        let mut kc0 = 0;
-        while kc0 < g.k {
-            let kc = KC.min(g.k - kc0);
-            for rb in 0..full {
-                for t in 0..tiles {
-                    gemm_tile::<S, MR, NV>(g, rb * MR, t * width, kc0, kc);
-                }
+        for rb in 0..full {
+            for t in 0..tiles {
+                gemm_tile::<S, MR, NV>(g, rb * MR, t * width, kc0, kc, first_last);
             }
-            if rem > 0 {
-                for t in 0..tiles {
-                    with_rows!(rem, gemm_tile::<S, _, NV>(g, full * MR, t * width, kc0, kc));
-                }
+        }
+        if rem > 0 {
+            for t in 0..tiles {
+                with_rows!(rem, gemm_tile::<S, _, NV>(g, full * MR, t * width, kc0, kc, first_last));
             }
-            kc0 += kc;
         }
     }
 }
@@ -364,27 +407,34 @@ unsafe fn gru_generic<S: Simd, const MR: usize, const VG: usize>(g: &GruArgs) {
     }
 }
 
+// Absent nodes have zero rows and columns in every support (graph.rs): skipping them leaves
+// each sum, and its order, as the dense product computes it.
 #[inline(always)]
 unsafe fn diffuse_generic<S: Simd>(d: &DiffuseArgs) {
     let l = S::LANES;
     // SAFETY: forwarded from the caller.
     unsafe {
         for step in 0..d.steps {
-            let h = d.h.add(step * N * d.ld_h);
+            let sn = *d.nodes.add(step);
+            let (p, first) = (sn.count as usize, sn.start as usize);
+            let h = d.h.add(first * d.ld_h);
             let sup = d.sup.add(step * d.supports * N * N);
-            let out = d.out.add(step * N * d.ld_out);
+            let out = d.out.add(first * d.ld_out);
             let mut c0 = 0;
             while c0 < d.c {
                 let w = (d.c - c0).min(l);
-                let hv: [S::V; N] = std::array::from_fn(|m| S::load_n(h.add(m * d.ld_h + c0), w));
+                let hv: [S::V; N] =
+                    std::array::from_fn(
+                        |j| if j < p { S::load_n(h.add(j * d.ld_h + c0), w) } else { S::zero() },
+                    );
                 for s in 0..d.supports {
-                    for n in 0..N {
-                        let coef = sup.add((s * N + n) * N);
+                    for i in 0..p {
+                        let coef = sup.add((s * N + usize::from(sn.nodes[i])) * N);
                         let mut acc = S::zero();
-                        for (m, x) in hv.iter().enumerate() {
-                            acc = S::fma(S::splat(*coef.add(m)), *x, acc);
+                        for j in 0..p {
+                            acc = S::fma(S::splat(*coef.add(usize::from(sn.nodes[j]))), hv[j], acc);
                         }
-                        S::store_n(out.add(n * d.ld_out + s * d.c + c0), acc, w);
+                        S::store_n(out.add(i * d.ld_out + s * d.c + c0), acc, w);
                     }
                 }
                 c0 += l;
@@ -665,6 +715,8 @@ mod tests {
                     c: c.as_mut_ptr(),
                     ldc: n,
                     ep,
+                    k_runs: std::ptr::null(),
+                    k_run_count: 0,
                 };
                 // SAFETY: buffers of exactly the described shapes.
                 unsafe { isa.gemm(&args) };
@@ -676,6 +728,54 @@ mod tests {
                         assert!(
                             (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
                             "{isa} {m}x{k}x{n} [{i},{j}]: {got} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// GEMM over K runs sums over those rows of K only (A is not zero outside them here, so a
+    /// kernel that ignored the runs would fail), with a run split at KC and an empty run list.
+    #[test]
+    fn k_runs_skip_only_zero_columns() {
+        let (m, k, n) = (17usize, 600usize, 40usize);
+        let runs: Vec<[usize; 2]> = vec![[0, 32], [96, 300], [500, 64]];
+        let inside = |kk: usize| runs.iter().any(|r| kk >= r[0] && kk < r[0] + r[1]);
+        let bm: Vec<f32> = (0..k * n).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
+        let mut packed = vec![0.0; packed_len(k, n)];
+        pack_into(&mut packed, k, n, |kk, c| bm[kk * n + c]);
+        let bias: Vec<f32> = (0..n.div_ceil(NR) * NR).map(|i| i as f32 * 0.01).collect();
+        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
+            for runs in [&runs[..], &[]] {
+                let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
+                let mut c = vec![f32::NAN; m * n];
+                let args = GemmArgs {
+                    m,
+                    k,
+                    n,
+                    a: a.as_ptr(),
+                    lda: k,
+                    b: packed.as_ptr(),
+                    c: c.as_mut_ptr(),
+                    ldc: n,
+                    ep: Epilogue { bias: bias.as_ptr(), ..Epilogue::NONE },
+                    k_runs: runs.as_ptr(),
+                    k_run_count: runs.len(),
+                };
+                // SAFETY: buffers of exactly the described shapes.
+                unsafe { isa.gemm(&args) };
+                for i in 0..m {
+                    for j in 0..n {
+                        let dot: f32 = (0..k)
+                            .filter(|&kk| !runs.is_empty() && inside(kk))
+                            .map(|kk| a[i * k + kk] * bm[kk * n + j])
+                            .sum();
+                        let want = dot + bias[j];
+                        let got = c[i * n + j];
+                        assert!(
+                            (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                            "{isa} [{i},{j}]: {got} vs {want}"
                         );
                     }
                 }
@@ -710,6 +810,8 @@ mod tests {
                 c: c.as_mut_ptr(),
                 ldc: n,
                 ep: Epilogue::NONE,
+                k_runs: std::ptr::null(),
+                k_run_count: 0,
             };
             let reps = (2e9 / (2.0 * (m * k * n) as f64)).ceil() as usize;
             let t0 = cpu_ns();
