@@ -24,8 +24,7 @@ pub struct SessionOptions {
     pub max_batch: usize,
     /// Compute threads: 1, or 2 (the calling thread and one worker, each on half the groups).
     pub threads: usize,
-    /// Groups per forward chunk (the scratch holds one chunk per thread); `None` picks one
-    /// from the network's size.
+    /// Groups per forward chunk (the scratch holds one chunk per thread); `None`: 4.
     pub chunk: Option<usize>,
     /// Pin the worker thread (threads = 2) to this CPU.
     pub worker_cpu: Option<usize>,
@@ -355,16 +354,12 @@ impl std::fmt::Debug for Session {
     }
 }
 
-/// Groups per chunk when the options do not say: about 16 for the small preset, 8 for the
-/// paper's (enough rows for the kernels, small enough for the caches).
-fn default_chunk(net: &Network) -> usize {
-    let flops = lanecast_model::cost::predict_flops_per_group(&net.cfg);
-    if flops > 100_000_000 {
-        8
-    } else {
-        16
-    }
-}
+/// Groups per chunk when the options do not say, for both presets. Larger chunks give the
+/// kernels more rows but push the decoder's buffers (the GRU input projections are 4 x 250 x 192
+/// floats at 4 groups of the small preset) out of L2: on the Zen 4 VM of 2026-12-21 the small
+/// network took 12.0 ms at batch 32 in chunks of 4 against 15.4 in chunks of 16, and the
+/// paper's was within noise from 1 to 8 (`CHUNK=n profile_forward`).
+const DEFAULT_CHUNK: usize = 4;
 
 impl Session {
     /// Allocates everything `opts` asks for (and starts the worker thread for `threads = 2`).
@@ -379,7 +374,7 @@ impl Session {
             )));
         }
         let per_thread = opts.max_batch.div_ceil(opts.threads);
-        let chunk = opts.chunk.unwrap_or_else(|| default_chunk(&net)).clamp(1, per_thread);
+        let chunk = opts.chunk.unwrap_or(DEFAULT_CHUNK).clamp(1, per_thread);
         let (t, f) = (net.cfg.t_hist, net.cfg.f_fut);
         let worker = if opts.threads == 2 {
             Some(Worker::spawn(Arc::clone(&net), chunk, opts.worker_cpu)?)
