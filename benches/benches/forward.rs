@@ -1,6 +1,7 @@
 //! Forward pass, single-threaded: candle's `Gimtp::predict`, the fast engine (full predict with
 //! graph construction, and the network alone on a built graph: the region ONNX Runtime's
-//! reference times) and a raw sgemm of the same matmul FLOPs; both presets, batch 1/8/32/64.
+//! reference times; the network also on scenes with all eight slots present, where it has no
+//! absent node to skip) and a raw sgemm of the same matmul FLOPs; both presets, batch 1/8/32/64.
 //!
 //! `cargo bench -p lanecast-benches --bench forward`; `LANECAST_BENCH_PRESETS=small` and
 //! `LANECAST_BENCH_BATCHES=1,8` narrow it; `LANECAST_BENCH_CANDLE=0` skips candle.
@@ -12,7 +13,7 @@
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use lanecast_benches::{preset, scenes, seeded_model, Sgemm};
+use lanecast_benches::{full_scenes, preset, scenes, seeded_model, Sgemm};
 use lanecast_engine::{Isa, Network, Session, SessionOptions};
 use lanecast_model::cost::predict_flops_per_group;
 use lanecast_model::{force_single_thread, Gimtp, GroupInput};
@@ -26,6 +27,7 @@ struct Preset {
     name: String,
     model: Gimtp,
     groups: Vec<GroupInput>,
+    full: Vec<GroupInput>,
 }
 
 fn presets(max_batch: usize) -> Vec<Preset> {
@@ -42,7 +44,7 @@ fn presets(max_batch: usize) -> Vec<Preset> {
             predict_flops_per_group(&cfg) as f64 / 1e6,
             Isa::detect()
         );
-        out.push(Preset { name, groups: scenes(&cfg, max_batch), model });
+        out.push(Preset { name, groups: scenes(&cfg, max_batch), full: full_scenes(&cfg, max_batch), model });
     }
     out
 }
@@ -63,6 +65,13 @@ fn bench_engine(c: &mut Criterion, p: &Preset, batches: &[usize]) {
         });
         let _ = session.run(b);
         group.bench_with_input(BenchmarkId::new("fast-network", b), &b, |bench, _| {
+            bench.iter(|| session.run_network_only(std::hint::black_box(b)).is_ok())
+        });
+        for (i, g) in p.full[..b].iter().enumerate() {
+            let _ = session.stage_input(i, g);
+        }
+        let _ = session.run(b);
+        group.bench_with_input(BenchmarkId::new("fast-network-all-slots", b), &b, |bench, _| {
             bench.iter(|| session.run_network_only(std::hint::black_box(b)).is_ok())
         });
         let mut sgemm = Sgemm::with_flops(flops * b as u64);

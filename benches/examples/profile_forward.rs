@@ -1,10 +1,11 @@
 //! Runs the fast engine in a loop for a profiler: `profile_forward [small|paper] [batch] [seconds] [network]`
-//! (`THREADS` and `CHUNK` set the session's compute threads and groups per chunk).
+//! (`THREADS` and `CHUNK` set the session's compute threads and groups per chunk; `FULL=1` puts a
+//! vehicle in every slot).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use lanecast_benches::{preset, scenes, seeded_model};
+use lanecast_benches::{full_scenes, preset, scenes, seeded_model};
 use lanecast_engine::{Isa, Network, Session, SessionOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -18,7 +19,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let model = seeded_model(&cfg)?;
     let net = Arc::new(Network::from_model(&model, Isa::detect())?);
     let mut s = Session::new(net, &SessionOptions { max_batch: b, threads, chunk, ..Default::default() })?;
-    for (i, g) in scenes(&cfg, b).iter().enumerate() {
+    let full = std::env::var("FULL").is_ok_and(|v| v == "1");
+    let groups = if full { full_scenes(&cfg, b) } else { scenes(&cfg, b) };
+    for (i, g) in groups.iter().enumerate() {
         s.stage_input(i, g)?;
     }
     s.run(b)?;

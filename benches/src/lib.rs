@@ -42,6 +42,34 @@ pub fn scene(cfg: &GimtpConfig, k: usize) -> GroupInput {
     GroupInput { history, intention_override: None }
 }
 
+/// Scene `k` with all eight neighbour slots present for the whole history: the dense case, in
+/// which the engine finds no absent node to skip.
+pub fn full_scene(cfg: &GimtpConfig, k: usize) -> GroupInput {
+    let mut g = scene(cfg, k);
+    let v0 = 25.0 + (k % 13) as f32;
+    let t = cfg.t_hist;
+    for (step, nodes) in g.history.iter_mut().enumerate() {
+        let tau = (step as f32 - (t - 1) as f32) * cfg.dt;
+        for (slot, &(lane, order)) in lanecast_vocab::slot::GRID.iter().enumerate().skip(1) {
+            let (lane, order) = (f32::from(lane), f32::from(order));
+            let v = v0 + 0.8 * order - 0.5 * lane;
+            let dx = if order == 0.0 { 2.0 * lane } else { order * (16.0 + ((slot + k) % 7) as f32) };
+            nodes[slot] = NodeState {
+                pos: Vec2::new(dx + v * tau, -3.5 * lane),
+                vel: Vec2::new(v, 0.0),
+                class: u8::from((slot + k).is_multiple_of(3)),
+                present: true,
+            };
+        }
+    }
+    g
+}
+
+/// `n` scenes with every slot present.
+pub fn full_scenes(cfg: &GimtpConfig, n: usize) -> Vec<GroupInput> {
+    (0..n).map(|k| full_scene(cfg, k)).collect()
+}
+
 /// `n` scenes.
 pub fn scenes(cfg: &GimtpConfig, n: usize) -> Vec<GroupInput> {
     (0..n).map(|k| scene(cfg, k)).collect()
