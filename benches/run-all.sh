@@ -58,16 +58,17 @@ def median(preset, what, b):
 flops = {"small": 26.91e6, "paper": 463.0e6}
 def fmt(v, f="{:.3g}"):
     return "-" if v is None else f.format(v)
-print("| preset | batch | candle | fast: network | fast: full predict | ORT | network / ORT | full / ORT | fast / candle | network GFLOP/s | sgemm same FLOPs | network / sgemm |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("| preset | batch | candle | fast: network | fast: full predict | ORT | network / ORT | full / ORT | fast / candle | network GFLOP/s | sgemm same FLOPs | network / sgemm | network, all slots | all slots / ORT | all slots / sgemm |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+ratio = lambda x, y: None if x is None or y is None else x / y
 for preset in ["small", "paper"]:
     for b in [1, 8, 32, 64]:
-        c, n, f, s = (median(preset, w, b) for w in ["candle", "fast-network", "fast", "sgemm-same-flops"])
+        c, n, f, s, a = (median(preset, w, b) for w in ["candle", "fast-network", "fast", "sgemm-same-flops", "fast-network-all-slots"])
         o = ort.get((preset, b))
         if n is None:
             continue
-        ratio = lambda x, y: None if x is None or y is None else x / y
         gf = flops[preset] * b / (n * 1e-3) / 1e9
         print(f"| {preset} | {b} | {fmt(c)} | {fmt(n)} | {fmt(f)} | {fmt(o)} | {fmt(ratio(n, o), '{:.2f}')} | "
-              f"{fmt(ratio(f, o), '{:.2f}')} | {fmt(ratio(f, c), '{:.2f}')} | {gf:.0f} | {fmt(s)} | {fmt(ratio(s, n), '{:.0%}')} |")
+              f"{fmt(ratio(f, o), '{:.2f}')} | {fmt(ratio(f, c), '{:.2f}')} | {gf:.0f} | {fmt(s)} | {fmt(ratio(s, n), '{:.0%}')} | "
+              f"{fmt(a)} | {fmt(ratio(a, o), '{:.2f}')} | {fmt(ratio(s, a), '{:.0%}')} |")
 PY
