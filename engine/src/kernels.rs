@@ -257,6 +257,9 @@ macro_rules! with_rows {
 
 /// MR x (NV vectors) tiles: NV * LANES divides [`NR`]. AVX-512 covers a panel with one tile of
 /// 12 x 2 vectors; AVX2's 16 registers hold 6 x 2 (12 accumulators, 2 of B, 1 of A), a half panel.
+/// Outputs of at most one vector (the 5 Gaussian parameters, the 4 future states, the 3 intention
+/// classes) take tiles of 14 x 1 (AVX-512) and 12 x 1 (AVX2): a full panel would compute 32
+/// columns for 5.
 #[inline(always)]
 unsafe fn gemm_generic<S: Simd, const MR: usize, const NV: usize>(g: &GemmArgs) {
     debug_assert_eq!(NR % (NV * S::LANES), 0);
@@ -565,14 +568,21 @@ impl Isa {
 }
 
 macro_rules! entry_points {
-    ($(#[$attr:meta])* $name:ident, $s:ty, mr = $mr:literal, nv = $nv:literal, gru_mr = $gmr:literal, vg = $vg:literal) => {
+    ($(#[$attr:meta])* $name:ident, $s:ty, mr = $mr:literal, nv = $nv:literal, narrow_mr = $nmr:literal,
+     gru_mr = $gmr:literal, vg = $vg:literal) => {
         mod $name {
             #[allow(unused_imports)]
             use super::*;
             $(#[$attr])*
             pub(super) unsafe fn gemm(g: &GemmArgs) {
                 // SAFETY: forwarded; the attribute's features are present (checked by `Isa`).
-                unsafe { gemm_generic::<$s, $mr, $nv>(g) }
+                unsafe {
+                    if g.n <= <$s as Simd>::LANES {
+                        gemm_generic::<$s, $nmr, 1>(g)
+                    } else {
+                        gemm_generic::<$s, $mr, $nv>(g)
+                    }
+                }
             }
             $(#[$attr])*
             pub(super) unsafe fn gru_step(g: &GruArgs) {
@@ -605,6 +615,7 @@ entry_points!(
     crate::simd::Avx512,
     mr = 12,
     nv = 2,
+    narrow_mr = 14,
     gru_mr = 8,
     vg = 1
 );
@@ -615,10 +626,11 @@ entry_points!(
     crate::simd::Avx2,
     mr = 6,
     nv = 2,
+    narrow_mr = 12,
     gru_mr = 3,
     vg = 1
 );
-entry_points!(portable, crate::simd::Portable, mr = 4, nv = 4, gru_mr = 2, vg = 2);
+entry_points!(portable, crate::simd::Portable, mr = 4, nv = 4, narrow_mr = 4, gru_mr = 2, vg = 2);
 
 macro_rules! dispatch {
     ($isa:expr, $f:ident($($arg:expr),*)) => {
@@ -690,7 +702,9 @@ mod tests {
     #[test]
     fn gemm_matches_the_definition() {
         for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
-            for (m, k, n) in [(1usize, 1usize, 1usize), (13, 7, 5), (29, 300, 70), (40, 513, 33)] {
+            for (m, k, n) in
+                [(1usize, 1usize, 1usize), (13, 7, 5), (31, 300, 3), (29, 300, 70), (40, 513, 33)]
+            {
                 let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
                 let bm: Vec<f32> = (0..k * n).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
                 let bias: Vec<f32> = (0..n.div_ceil(NR) * NR).map(|i| i as f32 * 0.01).collect();
