@@ -31,6 +31,11 @@ fi
 echo "== forward (criterion, one thread)"
 cargo bench -q -p lanecast-benches --bench forward -- "${crit_args[@]}" | tee "$out/forward.txt" | grep -E "^forward|time:" || true
 
+# The shared VM's speed drifts by tens of percent within minutes: ONNX Runtime runs again after
+# the forward bench, and the table compares against the faster of its two medians.
+echo "== ONNX Runtime again, after the forward bench"
+"$venv/bin/python" "$ref/ort_bench.py" --threads 1 | tee -a "$out/ort.jsonl"
+
 if [ "${QUICK:-0}" != 1 ]; then
   echo "== training step"
   cargo bench -q -p lanecast-benches --bench train_step | tee "$out/train.txt" | grep -E "^train_step|time:" || true
@@ -39,7 +44,7 @@ if [ "${QUICK:-0}" != 1 ]; then
 fi
 
 echo
-echo "== README table (median ms; same session; noisy unless the machine is quiet)"
+echo "== README table (median ms; same session; ORT: the faster of its two runs)"
 python3 - "$root/target/criterion" "$out/ort.jsonl" <<'PY'
 import json, sys, pathlib
 crit, ort_path = pathlib.Path(sys.argv[1]), sys.argv[2]
@@ -47,7 +52,8 @@ ort = {}
 for line in open(ort_path):
     try:
         r = json.loads(line)
-        ort[(r["preset"], r["batch"])] = r["median_ms"]
+        key = (r["preset"], r["batch"])
+        ort[key] = min(ort.get(key, r["median_ms"]), r["median_ms"])
     except (ValueError, KeyError):
         pass
 def median(preset, what, b):
