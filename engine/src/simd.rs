@@ -38,6 +38,14 @@ pub(crate) trait Simd: Copy {
     /// 2^n for integral `n` in [-126, 127].
     unsafe fn pow2i(n: Self::V) -> Self::V;
 
+    /// `p * 2^n` for integral `n` in [-126, 128], where the product is a normal float: in two
+    /// halves, so that n = 128 (e^x near x = 88.4) does not overflow the exponent field.
+    #[inline(always)]
+    unsafe fn scale_pow2(p: Self::V, n: Self::V) -> Self::V {
+        let half = Self::round(Self::mul(n, Self::splat(0.5)));
+        Self::mul(Self::mul(p, Self::pow2i(half)), Self::pow2i(Self::sub(n, half)))
+    }
+
     #[inline(always)]
     unsafe fn zero() -> Self::V {
         Self::splat(0.0)
@@ -79,9 +87,7 @@ pub(crate) trait Simd: Copy {
         p = Self::fma(p, r, Self::splat(1.666_666_5e-1));
         p = Self::fma(p, r, Self::splat(5.000_000_1e-1));
         let p = Self::fma(p, Self::mul(r, r), Self::add(r, Self::splat(1.0)));
-        // 2^n in two halves so that n = 128 (x near 88.4) does not overflow the exponent field.
-        let half = Self::round(Self::mul(n, Self::splat(0.5)));
-        Self::mul(Self::mul(p, Self::pow2i(half)), Self::pow2i(Self::sub(n, half)))
+        Self::scale_pow2(p, n)
     }
 
     /// 1 / (1 + e^-x), the same formula as candle's sigmoid.
@@ -265,6 +271,11 @@ mod x86 {
                 _mm512_castsi512_ps(_mm512_slli_epi32::<23>(i))
             }
         }
+        /// One `vscalefps`: exact for the normal products `exp` makes, as the two halves are.
+        #[inline(always)]
+        unsafe fn scale_pow2(p: __m512, n: __m512) -> __m512 {
+            unsafe { _mm512_scalef_ps(p, n) }
+        }
     }
 
     /// AVX2 + FMA (8 lanes). Only used inside `#[target_feature(enable = "avx2,fma")]` code.
@@ -339,6 +350,66 @@ mod x86 {
             unsafe {
                 let i = _mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127));
                 _mm256_castsi256_ps(_mm256_slli_epi32::<23>(i))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The largest relative error of `S::exp` over [-87.3, 88.37] (both ends included) against
+    /// f64's exp.
+    #[inline(always)]
+    unsafe fn worst_exp<S: Simd>() -> f64 {
+        let (lo, hi, n) = (-87.3f32, 88.37f32, 200_000usize);
+        let xs: Vec<f32> =
+            (0..=n).map(|i| lo + (hi - lo) * i as f32 / n as f32).chain([lo, hi, 0.0]).collect();
+        let mut worst = 0f64;
+        let mut out = vec![0f32; S::LANES];
+        for chunk in xs.chunks(S::LANES) {
+            // SAFETY: `out` holds LANES floats, `chunk` at most LANES.
+            unsafe { S::store(out.as_mut_ptr(), S::exp(S::load_n(chunk.as_ptr(), chunk.len()))) };
+            for (x, y) in chunk.iter().zip(&out) {
+                let want = f64::from(x.clamp(lo, hi)).exp();
+                worst = worst.max((f64::from(*y) - want).abs() / want);
+            }
+        }
+        worst
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn worst_exp_avx512() -> f64 {
+        unsafe { worst_exp::<Avx512>() }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn worst_exp_avx2() -> f64 {
+        unsafe { worst_exp::<Avx2>() }
+    }
+
+    /// Every instruction set's exp is within 2 f32 ulps (2.4e-7 relative) of the true value on
+    /// the whole clamped range, the ends included (where 2^n needs n = 128).
+    #[test]
+    fn exp_is_within_two_ulps_everywhere() {
+        let tol = 2.0 * f64::from(f32::EPSILON);
+        // SAFETY: plain Rust.
+        let w = unsafe { worst_exp::<Portable>() };
+        assert!(w <= tol, "portable: {w}");
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the feature is present.
+                let w = unsafe { worst_exp_avx512() };
+                assert!(w <= tol, "avx512: {w}");
+            }
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: the features are present.
+                let w = unsafe { worst_exp_avx2() };
+                assert!(w <= tol, "avx2: {w}");
             }
         }
     }
