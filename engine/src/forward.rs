@@ -81,7 +81,7 @@ impl Scratch {
             w_hid0: b(f * l),
             packed_projh: b(packed_len(l, c.mlp_d1)),
             e: b(rows * c.mlp_d1),
-            xp: b(rows * net.gru_ih.n),
+            xp: b(cap * PASSES * net.gru_ih.n),
             hout: b(rows * net.gru_blocks * GRU_UNITS),
             d2h: b(rows * c.mlp_d2),
             raw: b(rows * 5),
@@ -399,7 +399,9 @@ impl Network {
     }
 
     /// Eq. 23-30: fusion, MLP_D1, the GRU over all ten passes at once, MLP_D2 and the output
-    /// transform; then the mode probabilities.
+    /// transform; then the mode probabilities. The GRU's input projections are made a step at a
+    /// time, just before the step reads them: a buffer of 4 x 10 x 192 floats at 4 groups of the
+    /// small preset instead of 4 x 250 x 192 (768 KB of each thread's scratch), at the same speed.
     fn decoder(&self, s: &mut Scratch, staged: &Staged, first: usize, g: usize, out: &mut OutView) {
         let c = &self.cfg;
         let (f, d1) = (c.f_fut, c.mlp_d1);
@@ -407,25 +409,27 @@ impl Network {
             self.embed_group(s, staged, first + b, b, g, out);
         }
         let isa = self.isa;
-        let rows = g * PASSES * f;
+        let (rows, seqs) = (g * PASSES * f, g * PASSES);
         let xpw = self.gru_ih.n;
-        gemm(isa, rows, s.e.ptr(), d1, &self.gru_ih, s.xp.mut_ptr(), xpw, with_bias(&self.gru_ih, false));
         let gp = self.gru_blocks * GRU_UNITS;
-        let (hout, xp) = (s.hout.mut_ptr(), s.xp.ptr());
+        let (hout, xp, e) = (s.hout.mut_ptr(), s.xp.mut_ptr(), s.e.ptr());
         for step in 0..f {
+            // SAFETY: e holds `rows` rows of D1 (sequence-major, F steps each); xp `seqs` rows.
+            let e_step = unsafe { e.add(step * d1) };
+            gemm(isa, seqs, e_step, f * d1, &self.gru_ih, xp, xpw, with_bias(&self.gru_ih, false));
             let args = GruArgs {
                 rows: g * PASSES,
                 hidden: c.gru_hidden,
                 blocks: self.gru_blocks,
                 h_prev: if step == 0 { std::ptr::null() } else { unsafe { hout.add((step - 1) * gp) } },
                 ld_h: f * gp,
-                xp: unsafe { xp.add(step * xpw) },
-                xp_ld: f * xpw,
+                xp,
+                xp_ld: xpw,
                 w: self.gru_hh.ptr(),
                 b_hn: self.gru_b_hn.ptr(),
                 h_out: unsafe { hout.add(step * gp) },
             };
-            // SAFETY: hout and xp hold `rows` rows of their widths (sequence-major, F steps each).
+            // SAFETY: hout holds `rows` rows of its width (sequence-major, F steps each).
             unsafe { isa.gru_step(&args) };
         }
         let d2 = &self.d2;
