@@ -697,54 +697,46 @@ mod tests {
             .unwrap_or(0)
     }
 
-    /// GEMM against a plain triple loop, for every instruction set, odd shapes and every
-    /// epilogue term.
+    const ISAS: [Isa; 3] = [Isa::Avx512, Isa::Avx2, Isa::Portable];
+
+    /// Runs the kernel on deterministic inputs with every epilogue term and checks each element
+    /// against a plain triple loop over the rows of K in `runs` (None: all of K).
+    fn check_gemm(isa: Isa, (m, k, n): (usize, usize, usize), runs: Option<&[[usize; 2]]>) {
+        let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
+        let bm: Vec<f32> = (0..k * n).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
+        let bias: Vec<f32> = (0..n.div_ceil(NR) * NR).map(|i| i as f32 * 0.01).collect();
+        let post: Vec<f32> = (0..m * n).map(|i| (i % 5) as f32).collect();
+        let mut packed = vec![0.0; packed_len(k, n)];
+        pack_into(&mut packed, k, n, |kk, c| bm[kk * n + c]);
+        let mut c = vec![f32::NAN; m * n];
+        let ep =
+            Epilogue { bias: bias.as_ptr(), relu: true, post: post.as_ptr(), post_ld: n, ..Epilogue::NONE };
+        let (k_runs, k_run_count) = runs.map_or((std::ptr::null(), 0), |r| (r.as_ptr(), r.len()));
+        let (a_ptr, b, c_ptr) = (a.as_ptr(), packed.as_ptr(), c.as_mut_ptr());
+        let args = GemmArgs { m, k, n, a: a_ptr, lda: k, b, c: c_ptr, ldc: n, ep, k_runs, k_run_count };
+        // SAFETY: buffers of exactly the described shapes.
+        unsafe { isa.gemm(&args) };
+        let summed = |kk: usize| runs.is_none_or(|r| r.iter().any(|r| kk >= r[0] && kk < r[0] + r[1]));
+        for i in 0..m {
+            for j in 0..n {
+                let dot: f32 = (0..k).filter(|&kk| summed(kk)).map(|kk| a[i * k + kk] * bm[kk * n + j]).sum();
+                let want = (dot + bias[j]).max(0.0) + post[i * n + j];
+                let got = c[i * n + j];
+                assert!(
+                    (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                    "{isa} {m}x{k}x{n} [{i},{j}]: {got} vs {want}"
+                );
+            }
+        }
+    }
+
+    /// GEMM against the definition, for every instruction set and odd shapes (narrow outputs,
+    /// K past one KC block).
     #[test]
     fn gemm_matches_the_definition() {
-        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
-            for (m, k, n) in
-                [(1usize, 1usize, 1usize), (13, 7, 5), (31, 300, 3), (29, 300, 70), (40, 513, 33)]
-            {
-                let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
-                let bm: Vec<f32> = (0..k * n).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
-                let bias: Vec<f32> = (0..n.div_ceil(NR) * NR).map(|i| i as f32 * 0.01).collect();
-                let post: Vec<f32> = (0..m * n).map(|i| (i % 5) as f32).collect();
-                let mut packed = vec![0.0; packed_len(k, n)];
-                pack_into(&mut packed, k, n, |kk, c| bm[kk * n + c]);
-                let mut c = vec![f32::NAN; m * n];
-                let ep = Epilogue {
-                    bias: bias.as_ptr(),
-                    relu: true,
-                    post: post.as_ptr(),
-                    post_ld: n,
-                    ..Epilogue::NONE
-                };
-                let args = GemmArgs {
-                    m,
-                    k,
-                    n,
-                    a: a.as_ptr(),
-                    lda: k,
-                    b: packed.as_ptr(),
-                    c: c.as_mut_ptr(),
-                    ldc: n,
-                    ep,
-                    k_runs: std::ptr::null(),
-                    k_run_count: 0,
-                };
-                // SAFETY: buffers of exactly the described shapes.
-                unsafe { isa.gemm(&args) };
-                for i in 0..m {
-                    for j in 0..n {
-                        let dot: f32 = (0..k).map(|kk| a[i * k + kk] * bm[kk * n + j]).sum();
-                        let want = (dot + bias[j]).max(0.0) + post[i * n + j];
-                        let got = c[i * n + j];
-                        assert!(
-                            (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
-                            "{isa} {m}x{k}x{n} [{i},{j}]: {got} vs {want}"
-                        );
-                    }
-                }
+        for isa in ISAS.into_iter().filter(|i| i.is_supported()) {
+            for shape in [(1, 1, 1), (13, 7, 5), (31, 300, 3), (29, 300, 70), (40, 513, 33)] {
+                check_gemm(isa, shape, None);
             }
         }
     }
@@ -752,48 +744,10 @@ mod tests {
     /// GEMM over K runs sums over those rows of K only (A is not zero outside them here, so a
     /// kernel that ignored the runs would fail), with a run split at KC and an empty run list.
     #[test]
-    fn k_runs_skip_only_zero_columns() {
-        let (m, k, n) = (17usize, 600usize, 40usize);
-        let runs: Vec<[usize; 2]> = vec![[0, 32], [96, 300], [500, 64]];
-        let inside = |kk: usize| runs.iter().any(|r| kk >= r[0] && kk < r[0] + r[1]);
-        let bm: Vec<f32> = (0..k * n).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
-        let mut packed = vec![0.0; packed_len(k, n)];
-        pack_into(&mut packed, k, n, |kk, c| bm[kk * n + c]);
-        let bias: Vec<f32> = (0..n.div_ceil(NR) * NR).map(|i| i as f32 * 0.01).collect();
-        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
-            for runs in [&runs[..], &[]] {
-                let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
-                let mut c = vec![f32::NAN; m * n];
-                let args = GemmArgs {
-                    m,
-                    k,
-                    n,
-                    a: a.as_ptr(),
-                    lda: k,
-                    b: packed.as_ptr(),
-                    c: c.as_mut_ptr(),
-                    ldc: n,
-                    ep: Epilogue { bias: bias.as_ptr(), ..Epilogue::NONE },
-                    k_runs: runs.as_ptr(),
-                    k_run_count: runs.len(),
-                };
-                // SAFETY: buffers of exactly the described shapes.
-                unsafe { isa.gemm(&args) };
-                for i in 0..m {
-                    for j in 0..n {
-                        let dot: f32 = (0..k)
-                            .filter(|&kk| !runs.is_empty() && inside(kk))
-                            .map(|kk| a[i * k + kk] * bm[kk * n + j])
-                            .sum();
-                        let want = dot + bias[j];
-                        let got = c[i * n + j];
-                        assert!(
-                            (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
-                            "{isa} [{i},{j}]: {got} vs {want}"
-                        );
-                    }
-                }
-            }
+    fn k_runs_sum_over_their_rows_only() {
+        for isa in ISAS.into_iter().filter(|i| i.is_supported()) {
+            check_gemm(isa, (17, 600, 40), Some(&[[0, 32], [96, 300], [500, 64]]));
+            check_gemm(isa, (17, 600, 40), Some(&[]));
         }
     }
 
