@@ -13,10 +13,15 @@ const NEIGHBOURS: [(usize, f32, f32, f32); 5] = [
     (1, 3.5, 30.0, 0.5),
 ];
 
-/// Scene `k`: a target at 25 + k m/s with five neighbours at constant velocity (slot 1 absent for
+/// The target's speed in scene `k`, m/s.
+fn target_speed(k: usize) -> f32 {
+    25.0 + (k % 13) as f32
+}
+
+/// Scene `k`: a target at 25 + (k mod 13) m/s with five neighbours at constant velocity (slot 1 absent for
 /// odd k, slot 7 missing for the first half of the history when k % 4 == 0); one in three a truck.
 pub fn scene(cfg: &GimtpConfig, k: usize) -> GroupInput {
-    let v0 = 25.0 + (k % 13) as f32;
+    let v0 = target_speed(k);
     let t = cfg.t_hist;
     let history = (0..t)
         .map(|step| {
@@ -46,7 +51,7 @@ pub fn scene(cfg: &GimtpConfig, k: usize) -> GroupInput {
 /// which the engine finds no absent node to skip.
 pub fn full_scene(cfg: &GimtpConfig, k: usize) -> GroupInput {
     let mut g = scene(cfg, k);
-    let v0 = 25.0 + (k % 13) as f32;
+    let v0 = target_speed(k);
     let t = cfg.t_hist;
     for (step, nodes) in g.history.iter_mut().enumerate() {
         let tau = (step as f32 - (t - 1) as f32) * cfg.dt;

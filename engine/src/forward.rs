@@ -125,6 +125,18 @@ fn gemm_k_runs(
     unsafe { isa.gemm(&args) }
 }
 
+/// The H~ column ranges `[start, len]` of the nodes in `any` (`ch` columns each), adjacent
+/// nodes merged.
+fn column_runs(any: &[bool; N], ch: usize, runs: &mut Vec<[usize; 2]>) {
+    runs.clear();
+    for n in (0..N).filter(|&n| any[n]) {
+        match runs.last_mut() {
+            Some(run) if run[0] + run[1] == n * ch => run[1] += ch,
+            _ => runs.push([n * ch, ch]),
+        }
+    }
+}
+
 fn with_bias(lin: &Linear, relu: bool) -> Epilogue {
     Epilogue { bias: lin.bias_ptr(), relu, ..Epilogue::NONE }
 }
@@ -168,7 +180,7 @@ impl Network {
         let mean = &self.stats.mean;
         let x = s.x.as_mut_slice();
         let sup = s.sup.as_mut_slice();
-        let mut rows = 0;
+        let (mut rows, mut any) = (0, [false; N]);
         for b in 0..g {
             let hist = staged.history(first + b);
             for (step, nodes) in hist.iter().enumerate() {
@@ -182,6 +194,7 @@ impl Network {
                     sn.nodes[sn.count as usize] = n as u8;
                     sn.count += 1;
                     rows += 1;
+                    any[n] = true;
                 }
                 s.nodes[b * t + step] = sn;
                 let present = nodes.map(|n| n.present);
@@ -207,18 +220,7 @@ impl Network {
             }
         }
         s.rows = rows as usize;
-        let mut any = [false; N];
-        for sn in &s.nodes[..g * t] {
-            sn.nodes[..sn.count as usize].iter().for_each(|&n| any[usize::from(n)] = true);
-        }
-        let ch = c.dgcn_hidden;
-        s.node_runs.clear();
-        for (n, _) in any.iter().enumerate().filter(|(_, on)| **on) {
-            match s.node_runs.last_mut() {
-                Some(run) if run[0] + run[1] == n * ch => run[1] += ch,
-                _ => s.node_runs.push([n * ch, ch]),
-            }
-        }
+        column_runs(&any, c.dgcn_hidden, &mut s.node_runs);
     }
 
     /// One DGCN layer (eq. 13) on the present nodes' rows: diffuse by every support into the

@@ -355,10 +355,9 @@ impl std::fmt::Debug for Session {
 }
 
 /// Groups per chunk when the options do not say, for both presets. Larger chunks give the
-/// kernels more rows but push the decoder's buffers (the GRU input projections are 4 x 250 x 192
-/// floats at 4 groups of the small preset) out of L2: on the Zen 4 VM of 2026-12-21 the small
-/// network took 12.0 ms at batch 32 in chunks of 4 against 15.4 in chunks of 16, and the
-/// paper's was within noise from 1 to 8 (`CHUNK=n profile_forward`).
+/// kernels more rows but push the decoder's buffers (250 rows per group) out of L2: on the Zen 4
+/// VM of 2026-12-21 the small network took 12.0 ms at batch 32 in chunks of 4 against 15.4 in
+/// chunks of 16, and the paper's was within noise from 1 to 8 (`CHUNK=n profile_forward`).
 const DEFAULT_CHUNK: usize = 4;
 
 impl Session {
