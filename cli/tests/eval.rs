@@ -42,10 +42,24 @@ fn eval_suite_runs_simulated_and_recorded_sets() {
             "rmse_constant_velocity",
             "coverage_1sigma_at",
             "coverage_2sigma_at",
+            "rmse_fused_longitudinal",
+            "rmse_fused_lateral",
+            "rmse_cv_longitudinal",
+            "rmse_cv_lateral",
         ] {
             let row = r[key].as_array().unwrap();
             assert_eq!(row.len(), 5, "{key}");
             assert!(row.iter().all(|x| x.as_f64().is_some_and(f64::is_finite)), "{key}: {row:?}");
+        }
+        let at = |key: &str, h: usize| r[key][h].as_f64().unwrap();
+        for h in 0..5 {
+            for (total, along, across) in [
+                ("rmse_fused", "rmse_fused_longitudinal", "rmse_fused_lateral"),
+                ("rmse_constant_velocity", "rmse_cv_longitudinal", "rmse_cv_lateral"),
+            ] {
+                let split = at(along, h).hypot(at(across, h));
+                assert!((split - at(total, h)).abs() < 1e-6 * at(total, h), "{total} at {h}: {split}");
+            }
         }
         let (c1, c2) = (r["coverage_1sigma"].as_f64().unwrap(), r["coverage_2sigma"].as_f64().unwrap());
         assert!((0.0..=1.0).contains(&c1) && c1 <= c2 && c2 <= 1.0, "{c1} {c2}");

@@ -104,6 +104,9 @@ pub struct Evaluator {
     sq_best: Vec<f64>,
     sq_fused: Vec<f64>,
     sq_cv: Vec<f64>,
+    /// Per axis (x along the road, y across it) at each step: fused, constant velocity.
+    sq_fused_axes: Vec<[f64; 2]>,
+    sq_cv_axes: Vec<[f64; 2]>,
     nll_sum: f64,
     inside_1sigma: Vec<u64>,
     inside_2sigma: Vec<u64>,
@@ -174,6 +177,13 @@ pub struct EvalReport {
     pub rmse_fused: Vec<f64>,
     /// RMSE (m) of constant-velocity extrapolation from the last observed velocity.
     pub rmse_constant_velocity: Vec<f64>,
+    /// The fused and constant-velocity errors split by axis at each horizon: along the road
+    /// (x, longitudinal) and across it (y, lateral), metres. Their squares sum to the
+    /// squares of `rmse_fused` and `rmse_constant_velocity`.
+    pub rmse_fused_longitudinal: Vec<f64>,
+    pub rmse_fused_lateral: Vec<f64>,
+    pub rmse_cv_longitudinal: Vec<f64>,
+    pub rmse_cv_lateral: Vec<f64>,
     /// Mean negative log-likelihood (nats) of the true position under the fused Gaussian, per step.
     pub nll: f64,
     /// Share of future steps whose true position lies inside the fused 1-sigma ellipse
@@ -206,6 +216,8 @@ impl Evaluator {
             sq_best: vec![0.0; future_steps],
             sq_fused: vec![0.0; future_steps],
             sq_cv: vec![0.0; future_steps],
+            sq_fused_axes: vec![[0.0; 2]; future_steps],
+            sq_cv_axes: vec![[0.0; 2]; future_steps],
             nll_sum: 0.0,
             inside_1sigma: vec![0; future_steps],
             inside_2sigma: vec![0; future_steps],
@@ -235,6 +247,8 @@ impl Evaluator {
             let cv = [target_velocity[0] * t, target_velocity[1] * t];
             self.sq_cv[k] += squared_error(cv, [x, y]);
             self.sq_fused[k] += squared_error(pred.fused[k].mu, [x, y]);
+            add_axes(&mut self.sq_cv_axes[k], cv, [x, y]);
+            add_axes(&mut self.sq_fused_axes[k], pred.fused[k].mu, [x, y]);
             if let Some(best) = best {
                 self.sq_best[k] += squared_error(best.trajectory[k].mu, [x, y]);
             }
@@ -272,6 +286,11 @@ impl Evaluator {
         add(&mut self.sq_best, &other.sq_best);
         add(&mut self.sq_fused, &other.sq_fused);
         add(&mut self.sq_cv, &other.sq_cv);
+        let add_axes = |a: &mut Vec<[f64; 2]>, b: &[[f64; 2]]| {
+            a.iter_mut().zip(b).for_each(|(x, y)| *x = [x[0] + y[0], x[1] + y[1]])
+        };
+        add_axes(&mut self.sq_fused_axes, &other.sq_fused_axes);
+        add_axes(&mut self.sq_cv_axes, &other.sq_cv_axes);
         let add_u = |a: &mut Vec<u64>, b: &[u64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
         add_u(&mut self.inside_1sigma, &other.inside_1sigma);
         add_u(&mut self.inside_2sigma, &other.inside_2sigma);
@@ -314,6 +333,8 @@ impl Evaluator {
         let n = self.samples.max(1) as f64;
         let steps = (self.samples as f64 * self.sq_fused.len() as f64).max(1.0);
         let rmse = |sq: &[f64]| picks.iter().map(|&k| (sq[k] / n).sqrt()).collect();
+        let rmse_axis =
+            |sq: &[[f64; 2]], axis: usize| picks.iter().map(|&k| (sq[k][axis] / n).sqrt()).collect();
         let share_at = |c: &[u64]| picks.iter().map(|&k| c[k] as f64 / n).collect();
         let share = |c: &[u64]| c.iter().sum::<u64>() as f64 / steps;
         let jump_accel = LATERAL_JUMP_M / (self.dt * self.dt);
@@ -324,6 +345,10 @@ impl Evaluator {
             rmse_best_mode: rmse(&self.sq_best),
             rmse_fused: rmse(&self.sq_fused),
             rmse_constant_velocity: rmse(&self.sq_cv),
+            rmse_fused_longitudinal: rmse_axis(&self.sq_fused_axes, 0),
+            rmse_fused_lateral: rmse_axis(&self.sq_fused_axes, 1),
+            rmse_cv_longitudinal: rmse_axis(&self.sq_cv_axes, 0),
+            rmse_cv_lateral: rmse_axis(&self.sq_cv_axes, 1),
             nll: self.nll_sum / steps,
             coverage_1sigma: share(&self.inside_1sigma),
             coverage_1sigma_at: share_at(&self.inside_1sigma),
@@ -367,6 +392,12 @@ fn median(sorted: &[f64]) -> Option<f64> {
         0 => None,
         n if n % 2 == 1 => Some(sorted[n / 2]),
         n => Some((sorted[n / 2 - 1] + sorted[n / 2]) / 2.0),
+    }
+}
+
+fn add_axes(sum: &mut [f64; 2], a: [f32; 2], b: [f32; 2]) {
+    for (s, (p, t)) in sum.iter_mut().zip(a.iter().zip(b)) {
+        *s += f64::from(p - t).powi(2);
     }
 }
 
@@ -417,6 +448,10 @@ impl EvalReport {
             ("GIMTP most probable mode", &self.rmse_best_mode),
             ("GIMTP fused", &self.rmse_fused),
             ("constant velocity", &self.rmse_constant_velocity),
+            ("  fused, along the road", &self.rmse_fused_longitudinal),
+            ("  fused, across it", &self.rmse_fused_lateral),
+            ("  CV, along the road", &self.rmse_cv_longitudinal),
+            ("  CV, across it", &self.rmse_cv_lateral),
         ] {
             out += &format!("\n{name:<24}");
             for v in row {
