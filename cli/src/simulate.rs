@@ -48,6 +48,10 @@ pub struct Args {
     /// Vehicles per hour from the on-ramp (per direction) instead of the scene's.
     #[arg(long)]
     ramp_flow: Option<f32>,
+    /// Share of drivers (0 to 1) who follow the Krauß safe-speed model instead of IDM/ACC,
+    /// with its higher accelerations (data/README.md, "Two car-following families").
+    #[arg(long, default_value_t = 0.0)]
+    krauss_share: f32,
 }
 
 impl Args {
@@ -80,6 +84,7 @@ impl Args {
                 cfg.lane_width = self.lane_width.unwrap_or(cfg.lane_width);
                 cfg.flow = self.flow.unwrap_or(cfg.flow);
                 cfg.ramp_flow = self.ramp_flow.unwrap_or(cfg.ramp_flow);
+                cfg.population.krauss_share = self.krauss_share;
                 cfg
             })
             .collect();

@@ -188,3 +188,32 @@ fn simulated_files_read_back_and_make_samples() {
     let with_neighbours = samples.iter().filter(|s| s.ids[1..].iter().any(|&id| id != 0)).count();
     assert!(with_neighbours * 2 > samples.len());
 }
+
+/// Krauß drivers drive the same scene without collisions and change lanes at about the rate
+/// of IDM drivers (lane changes are judged with IDM accelerations for both families), and a
+/// share outside 0..=1 is refused.
+#[test]
+fn krauss_drivers_share_the_road_safely() {
+    let dir = common::temp_dir("sim-krauss");
+    let mut cfg = config(1.5);
+    cfg.population.krauss_share = 1.0;
+    let krauss = simulate(&cfg, &dir, &mut |_, _| {}).expect("simulate");
+    let idm = &recording().1;
+    assert_eq!(krauss.guard_hits, 0, "the overlap guard had to act");
+    assert_ne!(
+        std::fs::read(dir.join("01_tracks.csv")).ok(),
+        std::fs::read(recording().0.join("01_tracks.csv")).ok()
+    );
+    let rate = |s: &SimSummary| s.lane_changes as f64 / s.vehicles as f64;
+    assert!(
+        rate(&krauss) < 2.0 * rate(idm) + 0.05,
+        "Krauß {:.3}, IDM {:.3} per vehicle",
+        rate(&krauss),
+        rate(idm)
+    );
+    assert!(krauss.mean_speed > 5.0, "{}", krauss.mean_speed);
+    cfg.population.krauss_share = 1.5;
+    let err = simulate(&cfg, &dir, &mut |_, _| {}).expect_err("share 1.5");
+    assert!(err.to_string().contains("Krauss drivers"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -36,6 +36,16 @@ pub struct Driver {
     pub wander: f32,
     /// Where in the lane the driver keeps on average (positive to the right), m.
     pub lane_offset: f32,
+    pub following: Following,
+}
+
+/// The car-following model a driver follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Following {
+    /// IDM with the constant-acceleration heuristic ([`super::idm`]).
+    Acc,
+    /// The Krauß safe-speed model ([`super::krauss`]).
+    Krauss,
 }
 
 /// A vehicle as it enters the road.
@@ -76,6 +86,11 @@ pub struct Population {
     pub wander: f32,
     /// Share of motorcycles among the non-trucks.
     pub motorcycle_share: f32,
+    /// Share of drivers who follow the Krauß model instead of IDM/ACC.
+    pub krauss_share: f32,
+    /// Median maximum acceleration of the Krauß cars, m/s^2 (trucks 0.45 times): the model
+    /// is used with the higher accelerations of its published and SUMO defaults.
+    pub krauss_a_max: f32,
 }
 
 impl Default for Population {
@@ -95,6 +110,8 @@ impl Default for Population {
             noise: 0.25,
             wander: 0.18,
             motorcycle_share: 0.0,
+            krauss_share: 0.0,
+            krauss_a_max: 2.6,
         }
     }
 }
@@ -113,6 +130,18 @@ fn log_normal(rng: &mut StdRng, median: f32, log_sd: f32, lo: f32, hi: f32) -> f
 impl Population {
     /// Draws a vehicle of `class`.
     pub fn vehicle(&self, rng: &mut StdRng, class: VehicleClass) -> VehicleSpec {
+        let mut spec = self.vehicle_of_family(rng, class);
+        // Drawn only where the family is mixed, so IDM-only populations keep their streams.
+        if self.krauss_share > 0.0 && rng.random::<f32>() < self.krauss_share {
+            let d = &mut spec.driver;
+            d.following = Following::Krauss;
+            let median = if class == VehicleClass::Truck { 0.45 } else { 1.0 } * self.krauss_a_max;
+            d.a_max = log_normal(rng, median, 0.15, 0.5, 3.5);
+        }
+        spec
+    }
+
+    fn vehicle_of_family(&self, rng: &mut StdRng, class: VehicleClass) -> VehicleSpec {
         let lane_change = log_normal(rng, self.lane_change_s, 0.25, 2.5, 12.0);
         let wander = log_normal(rng, self.wander, 0.35, 0.03, 0.6);
         match class {
@@ -133,6 +162,7 @@ impl Population {
                     patience: rng.random_range(self.patience.0..=self.patience.1),
                     wander: 0.7 * wander,
                     lane_offset: normal(rng, 0.0, 0.1, -0.3, 0.3),
+                    following: Following::Acc,
                 },
             },
             VehicleClass::Car | VehicleClass::Motorcycle => {
@@ -162,6 +192,7 @@ impl Population {
                         patience: rng.random_range(self.patience.0..=self.patience.1),
                         wander: if moto { 1.5 * wander } else { wander },
                         lane_offset: normal(rng, 0.0, 0.15, -0.4, 0.4),
+                        following: Following::Acc,
                     },
                 }
             }

@@ -61,6 +61,7 @@ mod tests {
             patience: 1,
             wander: 0.0,
             lane_offset: 0.0,
+            following: crate::sim::driver::Following::Acc,
         };
         assert!(free(&d, 0.0) > 1.1);
         assert!(follow(&d, 30.0, 5.0, 10.0) < -5.0);

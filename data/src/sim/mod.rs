@@ -1,6 +1,6 @@
 //! Microscopic two-carriageway highway simulator that writes the highD layout.
 //!
-//! IDM / ACC car following ([`idm`]), MOBIL lane changes with a keep-right bias ([`mobil`]),
+//! IDM / ACC and Krauß car following ([`idm`], [`krauss`]), MOBIL lane changes with a keep-right bias ([`mobil`]),
 //! heterogeneous cars, trucks and motorcycles drawn from a per-recording population
 //! ([`driver`]), lateral wander inside the lane and minimum-jerk lane changes ([`traffic`]),
 //! on-ramps and lane drops with forced merges ([`road`]), Poisson inflow, and a tracker's
@@ -10,6 +10,7 @@
 
 pub mod driver;
 pub mod idm;
+pub mod krauss;
 pub mod mobil;
 pub mod observe;
 pub mod profile;
@@ -114,6 +115,13 @@ impl SimConfig {
         }
         if !(2.5..=5.0).contains(&self.lane_width) {
             return bad(format!("lane width {} m: use 2.5 to 5 m", self.lane_width));
+        }
+        let p = &self.population;
+        if !((0.0..=1.0).contains(&p.krauss_share) && p.krauss_a_max > 0.0) {
+            return bad(format!(
+                "the share of Krauss drivers must be in 0..=1 and their acceleration > 0 (got {} and {} m/s^2)",
+                p.krauss_share, p.krauss_a_max
+            ));
         }
         if self.lane_drop.is_some() && self.lanes < 2 {
             return bad("a lane drop needs at least 2 lanes".into());

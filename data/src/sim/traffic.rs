@@ -12,8 +12,9 @@ use rand::rngs::StdRng;
 use rand::Rng;
 use rand_distr::{Distribution, Exp, StandardNormal};
 
-use super::driver::{Driver, Population, VehicleSpec};
+use super::driver::{Driver, Following, Population, VehicleSpec};
 use super::idm::{follow, follow_acc, free, MAX_BRAKE};
+use super::krauss;
 use super::mobil::{evaluate, Change, MobilParams};
 use super::road::Road;
 use crate::track::VehicleClass;
@@ -129,12 +130,22 @@ impl Traffic {
     pub fn step(&mut self, time: f64, dt: f32, rng: &mut StdRng) {
         self.rebuild_lanes();
         self.guard();
-        let accel: Vec<f32> = (0..self.vehicles.len()).map(|i| self.acceleration(i)).collect();
+        let n = self.vehicles.len();
+        let accel: Vec<f32> =
+            (0..n).map(|i| self.acceleration(i, self.vehicles[i].spec.driver.following)).collect();
+        // Lane changes are judged by IDM accelerations whatever model a driver follows: the
+        // Krauß model's near bang-bang accelerations would make every small advantage look
+        // large to MOBIL and double the lane-change rate.
+        let judged: Vec<f32> = if self.vehicles.iter().any(|v| v.spec.driver.following != Following::Acc) {
+            (0..n).map(|i| self.acceleration(i, Following::Acc)).collect()
+        } else {
+            accel.clone()
+        };
         let period = (DECISION_PERIOD_S / dt).round().max(1.0) as u32;
-        for i in 0..self.vehicles.len() {
+        for i in 0..n {
             let due = (self.step_count + self.vehicles[i].phase).is_multiple_of(period);
             if due {
-                self.consider_lane_change(i, &accel);
+                self.consider_lane_change(i, &judged);
             }
         }
         let room: Vec<f32> = (0..self.vehicles.len()).map(|i| self.room(i)).collect();
@@ -197,16 +208,27 @@ impl Traffic {
         l.s - f.s - (l.spec.length + f.spec.length) / 2.0
     }
 
-    /// IDM acceleration of `i` behind `leader` (or free) in `lane`, whose end is a wall.
-    fn accel_behind(&self, i: usize, leader: Option<usize>, lane: usize) -> f32 {
+    /// Car-following acceleration of `i` behind `leader` (or free) in `lane`, whose end is a
+    /// wall.
+    fn accel_behind(&self, i: usize, leader: Option<usize>, lane: usize, model: Following) -> f32 {
         let me = &self.vehicles[i];
-        let d = &me.spec.driver;
-        let mut a = match leader {
-            Some(l) => {
+        let judged_as_idm;
+        let mut d = &me.spec.driver;
+        if model == Following::Acc && d.following == Following::Krauss {
+            // Judged with the acceleration an IDM driver of this population would have: a
+            // Krauß driver's higher `a_max` would scale every MOBIL gain with it.
+            let scale = self.population.a_max / self.population.krauss_a_max.max(0.1);
+            judged_as_idm = Driver { a_max: d.a_max * scale, ..*d };
+            d = &judged_as_idm;
+        }
+        let mut a = match (leader, model) {
+            (Some(l), Following::Acc) => {
                 let leader = &self.vehicles[l];
                 follow_acc(d, me.v, self.gap(i, l), leader.v, leader.a)
             }
-            None => free(d, me.v),
+            (Some(l), Following::Krauss) => krauss::follow(d, me.v, self.gap(i, l), self.vehicles[l].v),
+            (None, Following::Acc) => free(d, me.v),
+            (None, Following::Krauss) => krauss::free(d, me.v),
         };
         if let Some(end) = self.road.lane_end(lane).filter(|end| *end > me.s) {
             // Drivers keep their speed and brake late for the end of their lane.
@@ -241,16 +263,16 @@ impl Traffic {
             .map_or(1.0, |l| (self.gap(i, l) / (d.s0 + me.v * d.time_gap).max(0.1)).clamp(0.0, 1.0))
     }
 
-    fn acceleration(&self, i: usize) -> f32 {
+    fn acceleration(&self, i: usize, model: Following) -> f32 {
         let me = &self.vehicles[i];
-        let mut a = self.accel_behind(i, self.neighbours(me.lane, me.s, i).0, me.lane);
+        let mut a = self.accel_behind(i, self.neighbours(me.lane, me.s, i).0, me.lane, model);
         if let Some(from) = me.from_lane {
             let leader = self.neighbours(from, me.s, i).0;
-            a = a.min(self.accel_behind(i, leader, usize::MAX));
+            a = a.min(self.accel_behind(i, leader, usize::MAX, model));
         } else if me.lane > 0 && self.urgency(me) > 0.0 {
             // Merging drivers match the speed of the lane they are about to enter.
             let leader = self.neighbours(me.lane - 1, me.s, i).0;
-            a = a.min(self.accel_behind(i, leader, usize::MAX));
+            a = a.min(self.accel_behind(i, leader, usize::MAX, model));
         }
         a
     }
@@ -302,14 +324,14 @@ impl Traffic {
         let (new_leader, new_follower) = self.neighbours(target, me.s, i);
         let (old_leader, old_follower) = self.neighbours(me.lane, me.s, i);
         let follower_accel = |f: Option<usize>, leader: Option<usize>, lane: usize| {
-            f.map_or(0.0, |f| self.accel_behind(f, leader, lane))
+            f.map_or(0.0, |f| self.accel_behind(f, leader, lane, Following::Acc))
         };
         // Only a change away from the ending lane (to the left) is urgent.
         let urgency = if target < me.lane { urgency } else { 0.0 };
         let change = Change {
             to_left: target < me.lane,
             own_now: accel[i],
-            own_after: self.accel_behind(i, new_leader, target),
+            own_after: self.accel_behind(i, new_leader, target, Following::Acc),
             new_follower_now: new_follower.map_or(0.0, |f| accel[f]),
             new_follower_after: follower_accel(new_follower, Some(i), target),
             old_follower_now: old_follower.map_or(0.0, |f| accel[f]),
