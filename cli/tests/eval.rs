@@ -70,6 +70,14 @@ fn eval_suite_runs_simulated_and_recorded_sets() {
         assert!(r["smoothness"]["modes_jump_share"].as_f64().is_some());
     }
 
+    let md =
+        lanecast(["eval", "--suite", "--sets", "sim-free", "--minutes", "0.5", "--highd", "rec"], Some(&dir));
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(rows.len(), 4, "header, rule and two sets:\n{md}");
+    let cells = |l: &str| l.matches('|').count();
+    assert!(rows.iter().all(|l| cells(l) == cells(rows[0])), "every row has the header's cells:\n{md}");
+    assert!(rows[0].contains("along / across the road"), "{}", rows[0]);
+
     let bad = Command::new(env!("CARGO_BIN_EXE_lanecast"))
         .args(["eval", "--suite", "--sets", "sim-nowhere"])
         .output()

@@ -145,7 +145,7 @@ impl SuiteReport {
     /// The suite as a markdown table, one row per set.
     pub fn table(&self) -> String {
         let mut out = String::from(
-            "| set | samples | fused RMSE 1/2/3/4/5 s (m) | mode 5 s | CV 5 s | fused/CV 5 s | NLL | in 1σ / 2σ (0.39 / 0.86) | lateral acc. (keep-lane) | lateral P/R left, right | lateral ECE | lane changes seen, s ahead | mode jumps |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| set | samples | fused RMSE 1/2/3/4/5 s (m) | mode 5 s | CV 5 s | fused/CV 5 s | along / across the road 5 s, fused (CV) | NLL | in 1σ / 2σ (0.39 / 0.86) | lateral acc. (keep-lane) | lateral P/R left, right | lateral ECE | lane changes seen, s ahead | mode jumps |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for s in &self.sets {
             let r = &s.report;
@@ -154,17 +154,25 @@ impl SuiteReport {
             let ratio = last(&r.rmse_fused).zip(last(&r.rmse_constant_velocity)).map(|(a, b)| a / b);
             let pr =
                 |c: usize| format!("{}/{}", cell(r.lateral.precision[c], 2), cell(r.lateral.recall[c], 2));
+            let axes = format!(
+                "{} ({}) / {} ({})",
+                cell(last(&r.rmse_fused_longitudinal), 2),
+                cell(last(&r.rmse_cv_longitudinal), 2),
+                cell(last(&r.rmse_fused_lateral), 2),
+                cell(last(&r.rmse_cv_lateral), 2)
+            );
             let lc = r.lane_change.as_ref().map_or("-".to_string(), |a| {
                 format!("{}/{}, {}", a.detected, a.events, cell(a.anticipation_s_mean, 1))
             });
             out += &format!(
-                "| {} | {} | {} | {} | {} | {} | {} | {} / {} | {:.3} ({:.3}) | {}, {} | {:.3} | {} | {:.1} % |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} / {} | {:.3} ({:.3}) | {}, {} | {:.3} | {} | {:.1} % |\n",
                 s.name,
                 r.samples,
                 fused.join(" "),
                 cell(last(&r.rmse_best_mode), 2),
                 cell(last(&r.rmse_constant_velocity), 2),
                 cell(ratio, 2),
+                axes,
                 cell(Some(r.nll), 2),
                 cell(Some(r.coverage_1sigma), 2),
                 cell(Some(r.coverage_2sigma), 2),
