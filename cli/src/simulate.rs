@@ -49,7 +49,7 @@ pub struct Args {
     #[arg(long)]
     ramp_flow: Option<f32>,
     /// Share of drivers (0 to 1) who follow the Krauß safe-speed model instead of IDM/ACC,
-    /// with its higher accelerations (data/README.md, "Two car-following families").
+    /// with its higher accelerations (data/README.md, "A second car-following family, opt-in").
     #[arg(long, default_value_t = 0.0)]
     krauss_share: f32,
 }

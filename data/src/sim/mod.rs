@@ -1,12 +1,13 @@
 //! Microscopic two-carriageway highway simulator that writes the highD layout.
 //!
-//! IDM / ACC and Krauß car following ([`idm`], [`krauss`]), MOBIL lane changes with a keep-right bias ([`mobil`]),
-//! heterogeneous cars, trucks and motorcycles drawn from a per-recording population
-//! ([`driver`]), lateral wander inside the lane and minimum-jerk lane changes ([`traffic`]),
-//! on-ramps and lane drops with forced merges ([`road`]), Poisson inflow, and a tracker's
-//! errors (noise, outliers, dropouts, id switches: [`observe`]). It steps at 25 Hz and records
-//! a 420 m section. [`profile`] draws whole scenes per seed. One seeded `StdRng` drives each
-//! recording and all collections are ordered, so a seed gives identical files.
+//! IDM / ACC and (opt-in) Krauß car following ([`idm`], [`krauss`]), MOBIL lane changes with
+//! a keep-right bias ([`mobil`]), heterogeneous cars, trucks and motorcycles drawn from a
+//! per-recording population ([`driver`]), lateral wander inside the lane and minimum-jerk lane
+//! changes ([`traffic`]), on-ramps and lane drops with forced merges ([`road`]), Poisson
+//! inflow, and a tracker's errors (noise, outliers, dropouts, id switches: [`observe`]). It
+//! steps at 25 Hz and records a 420 m section. [`profile`] draws whole scenes per seed. One
+//! seeded `StdRng` drives each recording and all collections are ordered, so a seed gives
+//! identical files.
 
 pub mod driver;
 pub mod idm;
