@@ -48,6 +48,28 @@ pub enum Following {
     Krauss,
 }
 
+#[cfg(test)]
+impl Driver {
+    /// A calm car driver for the unit tests of the car-following models.
+    pub(crate) fn for_tests(following: Following) -> Self {
+        Self {
+            v0: 33.0,
+            time_gap: 1.4,
+            a_max: 1.2,
+            b_comf: 2.0,
+            s0: 2.0,
+            coolness: 0.99,
+            politeness: 0.3,
+            noise: 0.0,
+            lane_change_s: 4.0,
+            patience: 1,
+            wander: 0.0,
+            lane_offset: 0.0,
+            following,
+        }
+    }
+}
+
 /// A vehicle as it enters the road.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VehicleSpec {

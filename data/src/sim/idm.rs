@@ -48,21 +48,7 @@ mod tests {
 
     #[test]
     fn brakes_when_close_and_accelerates_when_free() {
-        let d = Driver {
-            v0: 33.0,
-            time_gap: 1.4,
-            a_max: 1.2,
-            b_comf: 2.0,
-            s0: 2.0,
-            coolness: 0.99,
-            politeness: 0.3,
-            noise: 0.0,
-            lane_change_s: 4.0,
-            patience: 1,
-            wander: 0.0,
-            lane_offset: 0.0,
-            following: crate::sim::driver::Following::Acc,
-        };
+        let d = Driver::for_tests(crate::sim::driver::Following::Acc);
         assert!(free(&d, 0.0) > 1.1);
         assert!(follow(&d, 30.0, 5.0, 10.0) < -5.0);
         assert!(follow(&d, 20.0, 200.0, 0.0) > 0.0);

@@ -43,21 +43,7 @@ mod tests {
     use crate::sim::driver::Following;
 
     fn driver() -> Driver {
-        Driver {
-            v0: 30.0,
-            time_gap: 1.0,
-            a_max: 2.6,
-            b_comf: 2.25,
-            s0: 2.0,
-            coolness: 0.99,
-            politeness: 0.3,
-            noise: 0.0,
-            lane_change_s: 4.0,
-            patience: 1,
-            wander: 0.0,
-            lane_offset: 0.0,
-            following: Following::Krauss,
-        }
+        Driver { v0: 30.0, time_gap: 1.0, a_max: 2.6, b_comf: 2.25, ..Driver::for_tests(Following::Krauss) }
     }
 
     #[test]
