@@ -102,9 +102,8 @@ impl ClassCounts {
 pub struct Evaluator {
     dt: f32,
     sq_best: Vec<f64>,
-    sq_fused: Vec<f64>,
-    sq_cv: Vec<f64>,
-    /// Per axis (x along the road, y across it) at each step: fused, constant velocity.
+    /// Squared errors per axis (x along the road, y across it) at each step, fused and constant
+    /// velocity; their sums are the totals.
     sq_fused_axes: Vec<[f64; 2]>,
     sq_cv_axes: Vec<[f64; 2]>,
     nll_sum: f64,
@@ -214,8 +213,6 @@ impl Evaluator {
         Self {
             dt,
             sq_best: vec![0.0; future_steps],
-            sq_fused: vec![0.0; future_steps],
-            sq_cv: vec![0.0; future_steps],
             sq_fused_axes: vec![[0.0; 2]; future_steps],
             sq_cv_axes: vec![[0.0; 2]; future_steps],
             nll_sum: 0.0,
@@ -242,11 +239,9 @@ impl Evaluator {
         crossing: Option<Crossing>,
     ) {
         let best = pred.modes.iter().max_by(|a, b| a.probability.total_cmp(&b.probability));
-        for (k, &[x, y]) in truth.future_target.iter().enumerate().take(self.sq_fused.len()) {
+        for (k, &[x, y]) in truth.future_target.iter().enumerate().take(self.sq_fused_axes.len()) {
             let t = (k + 1) as f32 * self.dt;
             let cv = [target_velocity[0] * t, target_velocity[1] * t];
-            self.sq_cv[k] += squared_error(cv, [x, y]);
-            self.sq_fused[k] += squared_error(pred.fused[k].mu, [x, y]);
             add_axes(&mut self.sq_cv_axes[k], cv, [x, y]);
             add_axes(&mut self.sq_fused_axes[k], pred.fused[k].mu, [x, y]);
             if let Some(best) = best {
@@ -284,8 +279,6 @@ impl Evaluator {
     pub fn merge(&mut self, other: Evaluator) {
         let add = |a: &mut Vec<f64>, b: &[f64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
         add(&mut self.sq_best, &other.sq_best);
-        add(&mut self.sq_fused, &other.sq_fused);
-        add(&mut self.sq_cv, &other.sq_cv);
         let add_axes = |a: &mut Vec<[f64; 2]>, b: &[[f64; 2]]| {
             a.iter_mut().zip(b).for_each(|(x, y)| *x = [x[0] + y[0], x[1] + y[1]])
         };
@@ -329,10 +322,12 @@ impl Evaluator {
     pub fn report(&self, with_crossings: bool) -> EvalReport {
         let per_second = (1.0 / self.dt).round() as usize;
         let picks: Vec<usize> =
-            (1..).map(|s| s * per_second - 1).take_while(|&k| k < self.sq_fused.len()).collect();
+            (1..).map(|s| s * per_second - 1).take_while(|&k| k < self.sq_fused_axes.len()).collect();
         let n = self.samples.max(1) as f64;
-        let steps = (self.samples as f64 * self.sq_fused.len() as f64).max(1.0);
+        let steps = (self.samples as f64 * self.sq_fused_axes.len() as f64).max(1.0);
         let rmse = |sq: &[f64]| picks.iter().map(|&k| (sq[k] / n).sqrt()).collect();
+        let rmse_total =
+            |sq: &[[f64; 2]]| picks.iter().map(|&k| ((sq[k][0] + sq[k][1]) / n).sqrt()).collect();
         let rmse_axis =
             |sq: &[[f64; 2]], axis: usize| picks.iter().map(|&k| (sq[k][axis] / n).sqrt()).collect();
         let share_at = |c: &[u64]| picks.iter().map(|&k| c[k] as f64 / n).collect();
@@ -343,8 +338,8 @@ impl Evaluator {
             samples: self.samples,
             horizon_s: picks.iter().map(|&k| (k + 1) as f32 * self.dt).collect(),
             rmse_best_mode: rmse(&self.sq_best),
-            rmse_fused: rmse(&self.sq_fused),
-            rmse_constant_velocity: rmse(&self.sq_cv),
+            rmse_fused: rmse_total(&self.sq_fused_axes),
+            rmse_constant_velocity: rmse_total(&self.sq_cv_axes),
             rmse_fused_longitudinal: rmse_axis(&self.sq_fused_axes, 0),
             rmse_fused_lateral: rmse_axis(&self.sq_fused_axes, 1),
             rmse_cv_longitudinal: rmse_axis(&self.sq_cv_axes, 0),

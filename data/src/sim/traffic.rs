@@ -136,11 +136,12 @@ impl Traffic {
         // Lane changes are judged by IDM accelerations whatever model a driver follows: the
         // Krauß model's near bang-bang accelerations would make every small advantage look
         // large to MOBIL and double the lane-change rate.
-        let judged: Vec<f32> = if self.vehicles.iter().any(|v| v.spec.driver.following != Following::Acc) {
-            (0..n).map(|i| self.acceleration(i, Following::Acc)).collect()
-        } else {
-            accel.clone()
-        };
+        let judged: Vec<f32> = (0..n)
+            .map(|i| match self.vehicles[i].spec.driver.following {
+                Following::Acc => accel[i],
+                Following::Krauss => self.acceleration(i, Following::Acc),
+            })
+            .collect();
         let period = (DECISION_PERIOD_S / dt).round().max(1.0) as u32;
         for i in 0..n {
             let due = (self.step_count + self.vehicles[i].phase).is_multiple_of(period);
