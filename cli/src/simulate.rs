@@ -141,13 +141,14 @@ fn print_summary(cfg: &SimConfig, s: &SimSummary) {
         (None, None) => "no ramp",
     };
     println!(
-        "#{:02} {} (seed {}): {} lanes of {:.2} m, {road}; {} vehicles ({} cars, {} trucks), {} lane changes, \
+        "#{:02} {} (seed {}): {} lanes of {:.2} m, {road}, {} sensor; {} vehicles ({} cars, {} trucks), {} lane changes, \
          mean speed {:.1} m/s ({:.0} km/h), {} rows -> {}",
         s.recording,
         s.label,
         cfg.seed,
         cfg.lanes,
         cfg.lane_width,
+        cfg.sensor.name(),
         s.vehicles,
         s.cars,
         s.trucks,

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use lanecast_data::sim::{simulate, SimConfig, SimSummary};
+use lanecast_data::sim::{simulate, Sensor, SimConfig, SimSummary};
 use lanecast_data::vocab::neighbours::{assign_slots, Candidate};
 use lanecast_data::{extract_samples, highd, SampleConfig};
 
@@ -216,4 +216,15 @@ fn krauss_drivers_share_the_road_safely() {
     let err = simulate(&cfg, &dir, &mut |_, _| {}).expect_err("share 1.5");
     assert!(err.to_string().contains("Krauss drivers"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sensors_are_named_by_their_preset() {
+    for name in ["drone", "ngsim", "onboard", "exact"] {
+        assert_eq!(Sensor::named(name).map(|s| s.name()), Some(name));
+    }
+    let mut custom = Sensor::drone();
+    custom.jitter.0 *= 2.0;
+    assert_eq!(custom.name(), "custom");
+    assert!(Sensor::named("radar").is_none());
 }

@@ -1,13 +1,17 @@
 """How much of constant velocity's error a simple model fitted on the same traffic removes.
 
     python ceiling.py FILE.csv [FILE.csv ...]      (NGSIM layout, as convert.py writes; numpy)
+    python ceiling.py DIR/NN_tracks.csv ...        (highD layout: lanecast simulate, highd.py)
+    python ceiling.py --fit A[,B...] FILE ...      (fitted on all of A, B..., scored on FILE)
 
 Per file: samples every 1 s with 3 s of history and 5 s of future, velocities from 0.5 s
 backward differences of the positions (as a tracker would have them); a ridge regression of
 the future displacement minus constant velocity on the target's own speed history, its
 leader and its lane, fitted on the vehicles with even ids and scored on the odd ones. The
 scores say what the traffic of a file lets any model reach at 5 s, for reading a network's
-ratio to constant velocity on it: a ratio the ridge reaches is not beyond the data.
+ratio to constant velocity on it: a ratio the ridge reaches is not beyond the data. With
+`--fit` the ridge learns from other traffic (a training corpus) and is scored on every sample of
+each file: whether what a corpus teaches a simple model holds on traffic it never saw.
 Constant velocity here uses the script's velocity estimate, so compare ratios, not metres,
 with `lanecast eval`.
 """
@@ -33,6 +37,36 @@ def tracks(path):
                 int(r["Lane_ID"]), int(r["Preceding"]), float(r["Space_Headway"]) * FT,
                 int(r["v_Class"])))
     return {vid: np.array(sorted(rs), dtype=float) for vid, rs in rows.items()}
+
+
+def highd_tracks(path):
+    """A highD recording resampled to the NGSIM layout's 10 Hz, along its driving direction."""
+    meta = {}
+    with open(path.replace("_tracks.csv", "_tracksMeta.csv")) as f:
+        for r in csv.DictReader(f):
+            meta[int(r["id"])] = (int(r["drivingDirection"]), r["class"].lower() == "truck")
+    raw = {}
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            raw.setdefault(int(r["id"]), []).append((
+                int(r["frame"]), float(r["x"]), float(r["y"]), int(r["laneId"]),
+                int(r["precedingId"]), float(r["dhw"])))
+    lanes = {d: sorted({row[3] for vid, rs in raw.items() if meta[vid][0] == d for row in rs})
+             for d in (1, 2)}
+    out = {}
+    for vid, rs in raw.items():
+        a = np.array(sorted(rs), dtype=float)
+        direction, truck = meta[vid]
+        sign = -1.0 if direction == 1 else 1.0
+        k = np.arange(np.ceil((a[0, 0] - 1) / 2.5), np.floor((a[-1, 0] - 1) / 2.5) + 1)
+        frames = 1 + 2.5 * k
+        near = np.searchsorted(a[:, 0], np.floor(frames))
+        rank = {lane: i + 1 for i, lane in enumerate(lanes[direction])}
+        out[vid] = np.column_stack([
+            k, sign * np.interp(frames, a[:, 0], a[:, 1]), sign * np.interp(frames, a[:, 0], a[:, 2]),
+            [rank[int(l)] for l in a[near, 3]], a[near, 4], a[near, 5],
+            np.full(len(k), 3.0 if truck else 2.0)])
+    return out
 
 
 def samples(tr):
@@ -63,26 +97,57 @@ def rmse(err):
     return np.sqrt((err ** 2).sum(-1).mean(0))
 
 
-def main(path):
-    X, Y, CV, ids = samples(tracks(path))
-    fit, test = ids % 2 == 0, ids % 2 == 1
-    mu, sd = X[fit].mean(0), X[fit].std(0) + 1e-9
+def load(path):
+    read = highd_tracks if path.endswith("_tracks.csv") else tracks
+    X, Y, CV, ids = samples(read(path))
+    return X, Y, CV, ids
+
+
+def fit(X, Y, CV, keep):
+    """Ridge weights of (future - constant velocity) on the standardised features `keep`."""
+    cols = [FEATURES.index(f) for f in keep]
+    mu, sd = X.mean(0), X.std(0) + 1e-9
     mu[0], sd[0] = 0.0, 1.0
-    Z = (X - mu) / sd
+    Z = ((X - mu) / sd)[:, cols]
     R = (Y - CV).reshape(len(Y), -1)
+    W = np.linalg.solve(Z.T @ Z + np.eye(len(cols)), Z.T @ R)
+    return lambda X2: (((X2 - mu) / sd)[:, cols] @ W).reshape(-1, len(HORIZONS), 2)
+
+
+def report(name, Y, CV, pred):
+    cv, err = rmse(Y - CV), rmse(Y - pred)
+    cv_along = np.sqrt(((Y - CV)[..., 0] ** 2).mean(0))
+    along = np.sqrt(((Y - pred)[..., 0] ** 2).mean(0))
+    print(f"  ridge on {name:26s} 5 s {err[-1]:.2f} m, ratio {err[-1] / cv[-1]:.2f}; "
+          f"along the road {along[-1]:.2f} m (constant velocity {cv_along[-1]:.2f})")
+
+
+VARIANTS = [("own history, leader, lane", FEATURES), ("own history only", ["one"] + OWN)]
+
+
+def main(path, fitted=None):
+    X, Y, CV, ids = load(path)
+    test = ids % 2 == 1 if fitted is None else np.ones(len(ids), bool)
     cv = rmse(Y[test] - CV[test])
-    cv_along = np.sqrt(((Y[test] - CV[test])[..., 0] ** 2).mean(0))
     print(f"{path}: {test.sum()} scored samples; constant velocity at 5 s {cv[-1]:.2f} m")
-    for name, keep in [("own history, leader, lane", FEATURES), ("own history only", ["one"] + OWN)]:
-        cols = [FEATURES.index(f) for f in keep]
-        Zk = Z[:, cols]
-        W = np.linalg.solve(Zk[fit].T @ Zk[fit] + np.eye(len(cols)), Zk[fit].T @ R[fit])
-        pred = CV[test] + (Zk[test] @ W).reshape(-1, len(HORIZONS), 2)
-        err, along = rmse(Y[test] - pred), np.sqrt(((Y[test] - pred)[..., 0] ** 2).mean(0))
-        print(f"  ridge on {name:26s} 5 s {err[-1]:.2f} m, ratio {err[-1] / cv[-1]:.2f}; "
-              f"along the road {along[-1]:.2f} m (constant velocity {cv_along[-1]:.2f})")
+    for k, (name, keep) in enumerate(VARIANTS):
+        even = ids % 2 == 0
+        model = fitted[k] if fitted else fit(X[even], Y[even], CV[even], keep)
+        report(name, Y[test], CV[test], CV[test] + model(X[test]))
+
+
+def fit_on(paths):
+    """The ridges fitted on every sample of `paths` (for scoring on other traffic)."""
+    parts = [load(p) for p in paths]
+    X, Y, CV = (np.concatenate([q[i] for q in parts]) for i in range(3))
+    print(f"fitted on {len(X)} samples of {len(paths)} file(s)")
+    return [fit(X, Y, CV, keep) for _, keep in VARIANTS]
 
 
 if __name__ == "__main__":
-    for p in sys.argv[1:]:
-        main(p)
+    args = sys.argv[1:]
+    fitted = None
+    if args[:1] == ["--fit"]:
+        fitted, args = fit_on(args[1].split(",")), args[2:]
+    for p in args:
+        main(p, fitted)

@@ -129,6 +129,14 @@ impl Sensor {
         }
     }
 
+    /// The name of the preset this sensor is, or "custom".
+    pub fn name(&self) -> &'static str {
+        ["drone", "ngsim", "onboard", "exact"]
+            .into_iter()
+            .find(|name| Self::named(name).as_ref() == Some(self))
+            .unwrap_or("custom")
+    }
+
     /// The preset called `name`: drone, ngsim, onboard or exact.
     pub fn named(name: &str) -> Option<Self> {
         Some(match name {
