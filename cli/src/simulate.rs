@@ -120,9 +120,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .sum();
     let hours: f32 = configs.iter().map(|c| c.minutes).sum::<f32>() / 60.0;
     println!(
-        "{} recordings, {hours:.2} h of traffic in {:.1} s on {jobs} threads, {:.1} MB -> {}",
+        "{} recordings, {hours:.2} h of traffic in {:.1} s on {jobs} thread{}, {:.1} MB -> {}",
         summaries.len(),
         start.elapsed().as_secs_f64(),
+        if jobs == 1 { "" } else { "s" },
         bytes as f64 / 1e6,
         args.out.display()
     );

@@ -38,14 +38,15 @@ impl EvalSet {
     fn describe(&self) -> String {
         match &self.source {
             SetSource::Simulated(c) => format!(
-                "simulated {} {} min, seed {}, {} lanes, {} veh/h/lane, ramp {} veh/h, {:.0} % trucks",
+                "simulated {} {} min, seed {}, {} lanes, {:.0} veh/h/lane, ramp {:.0} veh/h, {:.0} % trucks, {} sensor",
                 c.label,
                 c.minutes,
                 c.seed,
                 c.lanes,
                 c.flow,
                 c.ramp_flow,
-                100.0 * c.truck_share
+                100.0 * c.truck_share,
+                c.sensor.name()
             ),
             SetSource::Highd(p) => format!("highD {}", p.display()),
             SetSource::Ngsim(p) => format!("NGSIM {}", p.display()),
