@@ -98,9 +98,7 @@ def rmse(err):
 
 
 def load(path):
-    read = highd_tracks if path.endswith("_tracks.csv") else tracks
-    X, Y, CV, ids = samples(read(path))
-    return X, Y, CV, ids
+    return samples((highd_tracks if path.endswith("_tracks.csv") else tracks)(path))
 
 
 def fit(X, Y, CV, keep):
@@ -127,11 +125,11 @@ VARIANTS = [("own history, leader, lane", FEATURES), ("own history only", ["one"
 
 def main(path, fitted=None):
     X, Y, CV, ids = load(path)
-    test = ids % 2 == 1 if fitted is None else np.ones(len(ids), bool)
+    even = ids % 2 == 0
+    test = ~even if fitted is None else np.ones(len(ids), bool)
     cv = rmse(Y[test] - CV[test])
     print(f"{path}: {test.sum()} scored samples; constant velocity at 5 s {cv[-1]:.2f} m")
     for k, (name, keep) in enumerate(VARIANTS):
-        even = ids % 2 == 0
         model = fitted[k] if fitted else fit(X[even], Y[even], CV[even], keep)
         report(name, Y[test], CV[test], CV[test] + model(X[test]))
 
@@ -148,6 +146,10 @@ if __name__ == "__main__":
     args = sys.argv[1:]
     fitted = None
     if args[:1] == ["--fit"]:
+        if len(args) < 3:
+            sys.exit("usage: ceiling.py --fit A[,B...] FILE [FILE ...]")
         fitted, args = fit_on(args[1].split(",")), args[2:]
+    if not args:
+        sys.exit(__doc__)
     for p in args:
         main(p, fitted)
