@@ -220,7 +220,7 @@ fn krauss_drivers_share_the_road_safely() {
 
 #[test]
 fn sensors_are_named_by_their_preset() {
-    for name in ["drone", "ngsim", "onboard", "exact"] {
+    for name in Sensor::PRESETS {
         assert_eq!(Sensor::named(name).map(|s| s.name()), Some(name));
     }
     let mut custom = Sensor::drone();

@@ -53,6 +53,7 @@ def highd_tracks(path):
                 int(r["precedingId"]), float(r["dhw"])))
     lanes = {d: sorted({row[3] for vid, rs in raw.items() if meta[vid][0] == d for row in rs})
              for d in (1, 2)}
+    ranks = {d: {lane: i + 1 for i, lane in enumerate(ls)} for d, ls in lanes.items()}
     out = {}
     for vid, rs in raw.items():
         a = np.array(sorted(rs), dtype=float)
@@ -61,10 +62,9 @@ def highd_tracks(path):
         k = np.arange(np.ceil((a[0, 0] - 1) / 2.5), np.floor((a[-1, 0] - 1) / 2.5) + 1)
         frames = 1 + 2.5 * k
         near = np.searchsorted(a[:, 0], np.floor(frames))
-        rank = {lane: i + 1 for i, lane in enumerate(lanes[direction])}
         out[vid] = np.column_stack([
             k, sign * np.interp(frames, a[:, 0], a[:, 1]), sign * np.interp(frames, a[:, 0], a[:, 2]),
-            [rank[int(l)] for l in a[near, 3]], a[near, 4], a[near, 5],
+            [ranks[direction][int(l)] for l in a[near, 3]], a[near, 4], a[near, 5],
             np.full(len(k), 3.0 if truck else 2.0)])
     return out
 

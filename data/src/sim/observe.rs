@@ -129,12 +129,12 @@ impl Sensor {
         }
     }
 
+    /// The names [`Sensor::named`] knows.
+    pub const PRESETS: [&'static str; 4] = ["drone", "ngsim", "onboard", "exact"];
+
     /// The name of the preset this sensor is, or "custom".
     pub fn name(&self) -> &'static str {
-        ["drone", "ngsim", "onboard", "exact"]
-            .into_iter()
-            .find(|name| Self::named(name).as_ref() == Some(self))
-            .unwrap_or("custom")
+        Self::PRESETS.into_iter().find(|name| Self::named(name).as_ref() == Some(self)).unwrap_or("custom")
     }
 
     /// The preset called `name`: drone, ngsim, onboard or exact.
