@@ -65,7 +65,7 @@ impl Scratch {
             cap,
             sup: b(cap * t * s * N * N),
             x: b(cap * t * N * IN_FEATURES),
-            stacked: b(cap * t * N * s * ch.max(IN_FEATURES)),
+            stacked: b(cap * t * N * stacked_ld(s * ch.max(IN_FEATURES))),
             ha: b(cap * t * N * ch),
             hb: b(cap * t * N * ch),
             hc: b(cap * t * N * ch),
@@ -135,6 +135,14 @@ fn column_runs(any: &[bool; N], ch: usize, runs: &mut Vec<[usize; 2]>) {
             _ => runs.push([n * ch, ch]),
         }
     }
+}
+
+/// The row stride of the stacked DGCN input for rows of `width` floats: whole cache lines, and
+/// an odd number of them, so that the 12 rows a GEMM tile reads do not share an L1 set (at
+/// the paper preset's 1,024 floats they were 4 KiB apart: 12 lines for an 8-way set).
+fn stacked_ld(width: usize) -> usize {
+    let lines = width.div_ceil(16);
+    (lines + 1 - lines % 2) * 16
 }
 
 fn with_bias(lin: &Linear, relu: bool) -> Epilogue {
@@ -247,11 +255,11 @@ impl Network {
             ld_h: c_in,
             c: c_in,
             out: stacked,
-            ld_out: ns * c_in,
+            ld_out: stacked_ld(ns * c_in),
         };
         // SAFETY: Scratch buffers sized in `new` for `steps <= cap * T`, and `s.rows` rows.
         unsafe { self.isa.diffuse(&d) };
-        gemm(self.isa, s.rows, stacked, ns * c_in, lin, out, self.cfg.dgcn_hidden, ep);
+        gemm(self.isa, s.rows, stacked, stacked_ld(ns * c_in), lin, out, self.cfg.dgcn_hidden, ep);
     }
 
     /// Eq. 14-16 on the features of the chunk: writes the output to `dst` in `(group, step)`
