@@ -25,6 +25,7 @@ pub(crate) struct Scratch {
     cap: usize,
     sup: Buf,
     x: Buf,
+    diffused_x: Buf,
     stacked: Buf,
     ha: Buf,
     hb: Buf,
@@ -65,7 +66,8 @@ impl Scratch {
             cap,
             sup: b(cap * t * s * N * N),
             x: b(cap * t * N * IN_FEATURES),
-            stacked: b(cap * t * N * stacked_ld(s * ch.max(IN_FEATURES))),
+            diffused_x: b(cap * t * N * stacked_ld(s * IN_FEATURES)),
+            stacked: b(cap * t * N * stacked_ld(s * ch)),
             ha: b(cap * t * N * ch),
             hb: b(cap * t * N * ch),
             hc: b(cap * t * N * ch),
@@ -231,21 +233,10 @@ impl Network {
         column_runs(&any, c.dgcn_hidden, &mut s.node_runs);
     }
 
-    /// One DGCN layer (eq. 13) on the present nodes' rows: diffuse by every support into the
-    /// stacked layout, then one matmul with all Theta.
-    #[allow(clippy::too_many_arguments)]
-    fn dgcn_layer(
-        &self,
-        s: &mut Scratch,
-        steps: usize,
-        h: *const f32,
-        c_in: usize,
-        lin: &Linear,
-        out: *mut f32,
-        ep: Epilogue,
-    ) {
+    /// The diffusion of eq. 13 on the present nodes' rows: `h` by every support, into the
+    /// stacked layout `out` (rows of `stacked_ld(supports * c_in)`).
+    fn diffuse(&self, s: &Scratch, steps: usize, h: *const f32, c_in: usize, out: *mut f32) {
         let ns = self.cfg.n_supports();
-        let stacked = s.stacked.mut_ptr();
         let d = DiffuseArgs {
             steps,
             supports: ns,
@@ -254,24 +245,31 @@ impl Network {
             h,
             ld_h: c_in,
             c: c_in,
-            out: stacked,
+            out,
             ld_out: stacked_ld(ns * c_in),
         };
         // SAFETY: Scratch buffers sized in `new` for `steps <= cap * T`, and `s.rows` rows.
         unsafe { self.isa.diffuse(&d) };
-        gemm(self.isa, s.rows, stacked, stacked_ld(ns * c_in), lin, out, self.cfg.dgcn_hidden, ep);
     }
 
-    /// Eq. 14-16 on the features of the chunk: writes the output to `dst` in `(group, step)`
-    /// rows of `N * C_h`, absent nodes zero.
+    /// The matmul of eq. 13 with all Theta, on the stacked rows `stacked` of inputs `c_in` wide.
+    fn dgcn_product(&self, s: &Scratch, stacked: *const f32, c_in: usize, lin: &Linear, out: *mut f32, ep: Epilogue) {
+        let ld = stacked_ld(self.cfg.n_supports() * c_in);
+        gemm(self.isa, s.rows, stacked, ld, lin, out, self.cfg.dgcn_hidden, ep);
+    }
+
+    /// Eq. 14-16 on the features of the chunk, whose diffusion is in `s.diffused_x`: writes the
+    /// output to `dst` in `(group, step)` rows of `N * C_h`, absent nodes zero.
     fn dgcn_stack(&self, s: &mut Scratch, g: usize, layers: &[Linear; 3], dst: *mut f32) {
         let steps = g * self.cfg.t_hist;
         let ch = self.cfg.dgcn_hidden;
-        let (x, ha, hb, hc) = (s.x.ptr(), s.ha.mut_ptr(), s.hb.mut_ptr(), s.hc.mut_ptr());
-        self.dgcn_layer(s, steps, x, IN_FEATURES, &layers[0], ha, Epilogue::NONE);
+        let (stacked, ha, hb, hc) = (s.stacked.mut_ptr(), s.ha.mut_ptr(), s.hb.mut_ptr(), s.hc.mut_ptr());
+        self.dgcn_product(s, s.diffused_x.ptr(), IN_FEATURES, &layers[0], ha, Epilogue::NONE);
         let residual = Epilogue { relu: true, post: ha, post_ld: ch, ..Epilogue::NONE };
-        self.dgcn_layer(s, steps, ha, ch, &layers[1], hb, residual);
-        self.dgcn_layer(s, steps, hb, ch, &layers[2], hc, Epilogue::NONE);
+        self.diffuse(s, steps, ha, ch, stacked);
+        self.dgcn_product(s, stacked, ch, &layers[1], hb, residual);
+        self.diffuse(s, steps, hb, ch, stacked);
+        self.dgcn_product(s, stacked, ch, &layers[2], hc, Epilogue::NONE);
         // SAFETY: dst holds `steps` rows of N * C_h, disjoint from hc (which holds s.rows rows).
         let dst = unsafe { std::slice::from_raw_parts_mut(dst, steps * N * ch) };
         let hc = s.hc.as_slice();
@@ -290,6 +288,9 @@ impl Network {
         let c = &self.cfg;
         let (t, f, nch) = (c.t_hist, c.f_fut, N * c.dgcn_hidden);
         let htil = s.htil.mut_ptr();
+        // Both encoders diffuse the same features by the same supports: once is enough.
+        let diffused_x = s.diffused_x.mut_ptr();
+        self.diffuse(s, g * t, s.x.ptr(), IN_FEATURES, diffused_x);
         self.dgcn_stack(s, g, &self.hist, htil);
         let Some(fw) = &self.future else { return };
         // ha is free once the stack's last layer has run: it takes the full-layout output.
