@@ -253,7 +253,15 @@ impl Network {
     }
 
     /// The matmul of eq. 13 with all Theta, on the stacked rows `stacked` of inputs `c_in` wide.
-    fn dgcn_product(&self, s: &Scratch, stacked: *const f32, c_in: usize, lin: &Linear, out: *mut f32, ep: Epilogue) {
+    fn dgcn_product(
+        &self,
+        s: &Scratch,
+        stacked: *const f32,
+        c_in: usize,
+        lin: &Linear,
+        out: *mut f32,
+        ep: Epilogue,
+    ) {
         let ld = stacked_ld(self.cfg.n_supports() * c_in);
         gemm(self.isa, s.rows, stacked, ld, lin, out, self.cfg.dgcn_hidden, ep);
     }

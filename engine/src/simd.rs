@@ -94,7 +94,13 @@ pub(crate) trait Simd: Copy {
     #[inline(always)]
     unsafe fn sigmoid(x: Self::V) -> Self::V {
         let one = Self::splat(1.0);
-        Self::div(one, Self::add(one, Self::exp(Self::sub(Self::zero(), x))))
+        Self::recip(Self::add(one, Self::exp(Self::sub(Self::zero(), x))))
+    }
+
+    /// `1 / x` for `x >= 1`, as exact as a division.
+    #[inline(always)]
+    unsafe fn recip(x: Self::V) -> Self::V {
+        Self::div(Self::splat(1.0), x)
     }
 
     /// tanh(x) = 2 sigmoid(2x) - 1, the model's `fast_tanh`.
@@ -271,6 +277,16 @@ mod x86 {
                 _mm512_castsi512_ps(_mm512_slli_epi32::<23>(i))
             }
         }
+        /// `vrcp14ps` (relative error below 2^-14) and one Newton step (2^-28 and the step's
+        /// rounding): the sigmoid's three divisions per vector were a fifth of a GRU gate's time.
+        #[inline(always)]
+        unsafe fn recip(x: __m512) -> __m512 {
+            unsafe {
+                let y = _mm512_rcp14_ps(x);
+                let e = _mm512_fnmadd_ps(x, y, _mm512_set1_ps(1.0));
+                _mm512_fmadd_ps(y, e, y)
+            }
+        }
         /// One `vscalefps`: exact for the normal products `exp` makes, as the two halves are.
         #[inline(always)]
         unsafe fn scale_pow2(p: __m512, n: __m512) -> __m512 {
@@ -359,57 +375,88 @@ mod x86 {
 mod tests {
     use super::*;
 
-    /// The largest relative error of `S::exp` over [-87.3, 88.37] (both ends included) against
-    /// f64's exp.
+    /// The largest error of `f` against the f64 function `want` on `xs` (relative or absolute).
     #[inline(always)]
-    unsafe fn worst_exp<S: Simd>() -> f64 {
-        let (lo, hi, n) = (-87.3f32, 88.37f32, 200_000usize);
-        let xs: Vec<f32> =
-            (0..=n).map(|i| lo + (hi - lo) * i as f32 / n as f32).chain([lo, hi, 0.0]).collect();
+    unsafe fn worst<S: Simd>(
+        xs: &[f32],
+        f: impl Fn(S::V) -> S::V,
+        want: impl Fn(f64) -> f64,
+        rel: bool,
+    ) -> f64 {
         let mut worst = 0f64;
         let mut out = vec![0f32; S::LANES];
         for chunk in xs.chunks(S::LANES) {
             // SAFETY: `out` holds LANES floats, `chunk` at most LANES.
-            unsafe { S::store(out.as_mut_ptr(), S::exp(S::load_n(chunk.as_ptr(), chunk.len()))) };
+            unsafe { S::store(out.as_mut_ptr(), f(S::load_n(chunk.as_ptr(), chunk.len()))) };
             for (x, y) in chunk.iter().zip(&out) {
-                let want = f64::from(x.clamp(lo, hi)).exp();
-                worst = worst.max((f64::from(*y) - want).abs() / want);
+                let w = want(f64::from(*x));
+                let e = (f64::from(*y) - w).abs();
+                worst = worst.max(if rel { e / w } else { e });
             }
         }
         worst
     }
 
+    fn grid(lo: f32, hi: f32, n: usize) -> Vec<f32> {
+        (0..=n).map(|i| lo + (hi - lo) * i as f32 / n as f32).chain([lo, hi, 0.0]).collect()
+    }
+
+    /// The largest relative error of `S::exp` over [-87.3, 88.37] (both ends included) against
+    /// f64's exp, and the largest absolute error of `S::sigmoid` over [-120, 120].
+    #[inline(always)]
+    unsafe fn worst_exp_sigmoid<S: Simd>() -> (f64, f64) {
+        let (lo, hi) = (-87.3f32, 88.37f32);
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            let exp = worst::<S>(
+                &grid(lo, hi, 200_000),
+                |v| S::exp(v),
+                |x| x.clamp(lo.into(), hi.into()).exp(),
+                true,
+            );
+            let sig = worst::<S>(
+                &grid(-120.0, 120.0, 200_000),
+                |v| S::sigmoid(v),
+                |x| 1.0 / (1.0 + (-x).exp()),
+                false,
+            );
+            (exp, sig)
+        }
+    }
+
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    unsafe fn worst_exp_avx512() -> f64 {
-        unsafe { worst_exp::<Avx512>() }
+    unsafe fn worst_avx512() -> (f64, f64) {
+        unsafe { worst_exp_sigmoid::<Avx512>() }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn worst_exp_avx2() -> f64 {
-        unsafe { worst_exp::<Avx2>() }
+    unsafe fn worst_avx2() -> (f64, f64) {
+        unsafe { worst_exp_sigmoid::<Avx2>() }
     }
 
     /// Every instruction set's exp is within 2 f32 ulps (2.4e-7 relative) of the true value on
-    /// the whole clamped range, the ends included (where 2^n needs n = 128).
+    /// the whole clamped range, the ends included (where 2^n needs n = 128); its sigmoid (a
+    /// reciprocal estimate and a Newton step on AVX-512) within 2 ulps of 1 absolute.
     #[test]
-    fn exp_is_within_two_ulps_everywhere() {
+    fn exp_and_sigmoid_are_within_two_ulps_everywhere() {
         let tol = 2.0 * f64::from(f32::EPSILON);
+        let check = |isa: &str, (exp, sig): (f64, f64)| {
+            assert!(exp <= tol, "{isa} exp: {exp}");
+            assert!(sig <= tol, "{isa} sigmoid: {sig}");
+        };
         // SAFETY: plain Rust.
-        let w = unsafe { worst_exp::<Portable>() };
-        assert!(w <= tol, "portable: {w}");
+        check("portable", unsafe { worst_exp_sigmoid::<Portable>() });
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the feature is present.
-                let w = unsafe { worst_exp_avx512() };
-                assert!(w <= tol, "avx512: {w}");
+                check("avx512", unsafe { worst_avx512() });
             }
             if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
                 // SAFETY: the features are present.
-                let w = unsafe { worst_exp_avx2() };
-                assert!(w <= tol, "avx2: {w}");
+                check("avx2", unsafe { worst_avx2() });
             }
         }
     }
