@@ -410,6 +410,9 @@ unsafe fn gru_generic<S: Simd, const MR: usize, const VG: usize>(g: &GruArgs) {
     }
 }
 
+/// Supports diffused together: the 2 x 2 of the paper's Chebyshev order 2 (`n_supports`).
+const DIFFUSE_SUPPORTS: usize = 4;
+
 // Absent nodes have zero rows and columns in every support (graph.rs): skipping them leaves
 // each sum, and its order, as the dense product computes it.
 #[inline(always)]
@@ -430,14 +433,25 @@ unsafe fn diffuse_generic<S: Simd>(d: &DiffuseArgs) {
                     std::array::from_fn(
                         |j| if j < p { S::load_n(h.add(j * d.ld_h + c0), w) } else { S::zero() },
                     );
-                for s in 0..d.supports {
+                // DIFFUSE_SUPPORTS supports at once: independent sums, where one sum of p
+                // dependent FMAs at a time waited on the FMA latency. A support index past the
+                // last repeats it (computed, not stored) so the inner loop has no branch.
+                for s0 in (0..d.supports).step_by(DIFFUSE_SUPPORTS) {
+                    let ss: [usize; DIFFUSE_SUPPORTS] = std::array::from_fn(|q| (s0 + q).min(d.supports - 1));
                     for i in 0..p {
-                        let coef = sup.add((s * N + usize::from(sn.nodes[i])) * N);
-                        let mut acc = S::zero();
+                        let ni = usize::from(sn.nodes[i]);
+                        let coef: [*const f32; DIFFUSE_SUPPORTS] =
+                            std::array::from_fn(|q| sup.add((ss[q] * N + ni) * N));
+                        let mut acc = [S::zero(); DIFFUSE_SUPPORTS];
                         for j in 0..p {
-                            acc = S::fma(S::splat(*coef.add(usize::from(sn.nodes[j]))), hv[j], acc);
+                            let nj = usize::from(sn.nodes[j]);
+                            for q in 0..DIFFUSE_SUPPORTS {
+                                acc[q] = S::fma(S::splat(*coef[q].add(nj)), hv[j], acc[q]);
+                            }
                         }
-                        S::store_n(out.add(i * d.ld_out + s * d.c + c0), acc, w);
+                        for q in (0..DIFFUSE_SUPPORTS).filter(|q| s0 + q < d.supports) {
+                            S::store_n(out.add(i * d.ld_out + (s0 + q) * d.c + c0), acc[q], w);
+                        }
                     }
                 }
                 c0 += l;
