@@ -462,35 +462,57 @@ unsafe fn diffuse_generic<S: Simd>(d: &DiffuseArgs) {
 
 #[inline(always)]
 unsafe fn lmul_generic<S: Simd>(a: &LmulArgs) {
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        let mut i = 0;
+        while i + 2 <= a.m {
+            lmul_rows::<S, 2>(a, i);
+            i += 2;
+        }
+        if i < a.m {
+            lmul_rows::<S, 1>(a, i);
+        }
+    }
+}
+
+/// Output rows `i0..i0 + R`, 4 vectors of columns at a time: R x 4 independent sums (one row's
+/// 4 waited on the FMA latency), each loaded X vector used R times.
+#[inline(always)]
+unsafe fn lmul_rows<S: Simd, const R: usize>(a: &LmulArgs, i0: usize) {
     const V: usize = 4;
     let l = S::LANES;
     // SAFETY: forwarded from the caller.
     unsafe {
         let row = |k: usize| if k < a.k1 { a.x1.add(k * a.ld_x) } else { a.x2.add((k - a.k1) * a.ld_x) };
-        for i in 0..a.m {
-            let b = S::splat(*a.bias.add(i));
-            let w = a.w.add(i * a.k);
-            let out = a.out.add(i * a.ld_out);
-            let mut c0 = 0;
-            while c0 < a.width {
-                let widths: [usize; V] = std::array::from_fn(|v| (a.width.saturating_sub(c0 + v * l)).min(l));
-                let mut acc = [b; V];
-                for k in 0..a.k {
-                    let wk = S::splat(*w.add(k));
-                    let x = row(k).add(c0);
-                    for v in 0..V {
-                        if widths[v] > 0 {
-                            acc[v] = S::fma(wk, S::load_n(x.add(v * l), widths[v]), acc[v]);
-                        }
-                    }
-                }
-                for v in 0..V {
+        let b: [S::V; R] = std::array::from_fn(|r| S::splat(*a.bias.add(i0 + r)));
+        let w: [*const f32; R] = std::array::from_fn(|r| a.w.add((i0 + r) * a.k));
+        let mut c0 = 0;
+        while c0 < a.width {
+            let widths: [usize; V] = std::array::from_fn(|v| (a.width.saturating_sub(c0 + v * l)).min(l));
+            let mut acc: [[S::V; V]; R] = std::array::from_fn(|r| [b[r]; V]);
+            for k in 0..a.k {
+                let x = row(k).add(c0);
+                let xv: [S::V; V] = std::array::from_fn(|v| {
                     if widths[v] > 0 {
-                        S::store_n(out.add(c0 + v * l), acc[v], widths[v]);
+                        S::load_n(x.add(v * l), widths[v])
+                    } else {
+                        S::zero()
+                    }
+                });
+                for r in 0..R {
+                    let wk = S::splat(*w[r].add(k));
+                    for v in 0..V {
+                        acc[r][v] = S::fma(wk, xv[v], acc[r][v]);
                     }
                 }
-                c0 += V * l;
             }
+            for r in 0..R {
+                let out = a.out.add((i0 + r) * a.ld_out);
+                for v in (0..V).filter(|&v| widths[v] > 0) {
+                    S::store_n(out.add(c0 + v * l), acc[r][v], widths[v]);
+                }
+            }
+            c0 += V * l;
         }
     }
 }
