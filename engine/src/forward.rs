@@ -500,9 +500,12 @@ impl Network {
         pack_into(s.packed_projh.as_mut_slice(), l, d1, |li, col| projh[lrow(li) * d1 + col]);
         let w0 = s.w_hid0.as_mut_slice();
         for fs in 0..f {
-            let m = &s.m0[fs];
-            for (ti, v) in w0[fs * l..(fs + 1) * l].iter_mut().enumerate() {
-                *v = (0..M_CHANNELS).map(|k| fusion.w_map_t[(fs * M_CHANNELS + k) * l + ti] * m[k]).sum();
+            // Channel by channel over the whole row (contiguous, so vectorised): the same sums.
+            let row = &mut w0[fs * l..(fs + 1) * l];
+            row.fill(0.0);
+            for (k, m) in s.m0[fs].iter().enumerate() {
+                let w = &fusion.w_map_t[(fs * M_CHANNELS + k) * l..][..l];
+                row.iter_mut().zip(w).for_each(|(v, w)| *v += w * m);
             }
         }
         // SAFETY: w_hid0 holds F rows of L.
