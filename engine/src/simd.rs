@@ -278,7 +278,7 @@ mod x86 {
             }
         }
         /// `vrcp14ps` (relative error below 2^-14) and one Newton step (2^-28 and the step's
-        /// rounding): the sigmoid's three divisions per vector were a fifth of a GRU gate's time.
+        /// rounding) instead of `vdivps`, which issues far less often than an FMA.
         #[inline(always)]
         unsafe fn recip(x: __m512) -> __m512 {
             unsafe {
