@@ -787,21 +787,24 @@ mod tests {
         }
     }
 
-    /// On-CPU GFLOP/s of the kernel on the network's shapes (`cargo test --release -- --ignored`).
+    /// On-CPU GFLOP/s of the kernel on the network's shapes, A with row stride `lda`
+    /// (`cargo test --release -- --ignored`). The paper DGCN shape runs at both strides: 1,024
+    /// floats (4 KiB, the 12 rows of a tile in one L1 set) and the engine's padded 1,040.
     #[test]
     #[ignore]
     fn gemm_speed() {
         let isa = Isa::detect();
-        for (m, k, n) in [
-            (1152usize, 128usize, 32usize),
-            (2000, 64, 192),
-            (2000, 64, 64),
-            (328, 288, 64),
-            (1152, 1024, 256),
-            (328, 2304, 256),
-            (2000, 128, 384),
+        for (m, k, n, lda) in [
+            (1152usize, 128usize, 32usize, 128usize),
+            (2000, 64, 192, 64),
+            (2000, 64, 64, 64),
+            (328, 288, 64, 288),
+            (1152, 1024, 256, 1024),
+            (1152, 1024, 256, 1040),
+            (328, 2304, 256, 2304),
+            (2000, 128, 384, 128),
         ] {
-            let a = vec![0.5f32; m * k];
+            let a = vec![0.5f32; m * lda];
             let packed = vec![0.25f32; packed_len(k, n)];
             let mut c = vec![0.0f32; m * n];
             let args = GemmArgs {
@@ -809,7 +812,7 @@ mod tests {
                 k,
                 n,
                 a: a.as_ptr(),
-                lda: k,
+                lda,
                 b: packed.as_ptr(),
                 c: c.as_mut_ptr(),
                 ldc: n,
@@ -824,7 +827,7 @@ mod tests {
                 unsafe { isa.gemm(&args) };
             }
             let s = (cpu_ns() - t0) as f64 / 1e9;
-            println!("{m}x{k}x{n}: {:.1} GFLOP/s", 2.0 * (m * k * n * reps) as f64 / s / 1e9);
+            println!("{m}x{k}x{n}, lda {lda}: {:.1} GFLOP/s", 2.0 * (m * k * n * reps) as f64 / s / 1e9);
         }
     }
 }
