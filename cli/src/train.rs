@@ -49,6 +49,10 @@ pub struct ModelArgs {
     /// floor bounds how overconfident a prediction can be.
     #[arg(long, allow_negative_numbers = true)]
     pub log_sigma_min: Option<f32>,
+    /// Give the encoders each node's history roughness as one more input (model/README.md).
+    /// With `--init` weights that lack it, its weights start at zero.
+    #[arg(long)]
+    pub roughness_input: bool,
 }
 
 /// How to train it.
@@ -116,6 +120,7 @@ impl ModelArgs {
                 )
             }
         }
+        cfg.roughness_input = self.roughness_input;
         if let Some(lo) = self.log_sigma_min {
             cfg.log_sigma_min = lo;
         }

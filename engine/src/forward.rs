@@ -10,6 +10,7 @@
 use lanecast_model::config::{CONTINUOUS_FEATURES, IN_FEATURES, N_NODES};
 use lanecast_model::fusion::M_CHANNELS;
 use lanecast_model::graph::{dynamic_adjacency, supports_into, Adj};
+use lanecast_model::roughness::history_roughness;
 use lanecast_model::NodeState;
 
 use crate::kernels::{DiffuseArgs, Epilogue, GemmArgs, GruArgs, Isa, LmulArgs, StepNodes, GRU_UNITS};
@@ -65,8 +66,8 @@ impl Scratch {
         Self {
             cap,
             sup: b(cap * t * s * N * N),
-            x: b(cap * t * N * IN_FEATURES),
-            diffused_x: b(cap * t * N * stacked_ld(s * IN_FEATURES)),
+            x: b(cap * t * N * c.in_features()),
+            diffused_x: b(cap * t * N * stacked_ld(s * c.in_features())),
             stacked: b(cap * t * N * stacked_ld(s * ch)),
             ha: b(cap * t * N * ch),
             hb: b(cap * t * N * ch),
@@ -191,15 +192,20 @@ impl Network {
         let x = s.x.as_mut_slice();
         let sup = s.sup.as_mut_slice();
         let (mut rows, mut any) = (0, [false; N]);
+        let width = c.in_features();
         for b in 0..g {
             let hist = staged.history(first + b);
+            let rough = c.roughness_input.then(|| history_roughness(hist));
             for (step, nodes) in hist.iter().enumerate() {
                 let mut sn = StepNodes { start: rows, ..StepNodes::default() };
                 for (n, node) in nodes.iter().enumerate().filter(|(_, node)| node.present) {
                     let feats = lanecast_model::batch::node_features(node);
-                    let row = &mut x[rows as usize * IN_FEATURES..][..IN_FEATURES];
-                    for (k, v) in row.iter_mut().enumerate() {
+                    let row = &mut x[rows as usize * width..][..width];
+                    for (k, v) in row[..IN_FEATURES].iter_mut().enumerate() {
                         *v = (feats[k] - mean[k]) * (1.0 / self.stats.std[k]);
+                    }
+                    if let Some(r) = rough {
+                        row[IN_FEATURES] = r[n];
                     }
                     sn.nodes[sn.count as usize] = n as u8;
                     sn.count += 1;
@@ -272,7 +278,7 @@ impl Network {
         let steps = g * self.cfg.t_hist;
         let ch = self.cfg.dgcn_hidden;
         let (stacked, ha, hb, hc) = (s.stacked.mut_ptr(), s.ha.mut_ptr(), s.hb.mut_ptr(), s.hc.mut_ptr());
-        self.dgcn_product(s, s.diffused_x.ptr(), IN_FEATURES, &layers[0], ha, Epilogue::NONE);
+        self.dgcn_product(s, s.diffused_x.ptr(), self.cfg.in_features(), &layers[0], ha, Epilogue::NONE);
         let residual = Epilogue { relu: true, post: ha, post_ld: ch, ..Epilogue::NONE };
         self.diffuse(s, steps, ha, ch, stacked);
         self.dgcn_product(s, stacked, ch, &layers[1], hb, residual);
@@ -298,7 +304,7 @@ impl Network {
         let htil = s.htil.mut_ptr();
         // Both encoders diffuse the same features by the same supports: once is enough.
         let diffused_x = s.diffused_x.mut_ptr();
-        self.diffuse(s, g * t, s.x.ptr(), IN_FEATURES, diffused_x);
+        self.diffuse(s, g * t, s.x.ptr(), c.in_features(), diffused_x);
         self.dgcn_stack(s, g, &self.hist, htil);
         let Some(fw) = &self.future else { return };
         // ha is free once the stack's last layer has run: it takes the full-layout output.

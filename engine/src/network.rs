@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use lanecast_model::config::{CONTINUOUS_FEATURES, IN_FEATURES, N_MODES, N_NODES};
+use lanecast_model::config::{CONTINUOUS_FEATURES, N_MODES, N_NODES};
 use lanecast_model::decoder::GAUSS_PARAMS;
 use lanecast_model::fusion::M_CHANNELS;
 use lanecast_model::{FeatureStats, Gimtp, GimtpConfig};
@@ -106,7 +106,7 @@ impl Params {
         let (s, ch) = (cfg.n_supports(), cfg.dgcn_hidden);
         let layer =
             |i: usize, c_in: usize| self.linear(&format!("{prefix}.layers.{i}.theta"), ch, s * c_in, false);
-        Ok([layer(0, IN_FEATURES)?, layer(1, ch)?, layer(2, ch)?])
+        Ok([layer(0, cfg.in_features())?, layer(1, ch)?, layer(2, ch)?])
     }
 }
 

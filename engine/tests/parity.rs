@@ -84,6 +84,23 @@ fn shipped_weights_match_candle_on_200_real_groups() -> TestResult {
     Ok(())
 }
 
+/// The roughness input: the shipped weights widened by it (zero weights, the start of a
+/// fine-tuning run) and a seeded small network that reads it with weights of every size.
+#[test]
+fn roughness_input_matches_candle_on_200_real_groups() -> TestResult {
+    force_single_thread();
+    let shipped = Gimtp::from_safetensors_bytes(lanecast_weights::DEFAULT_SAFETENSORS)?;
+    let groups = parity_groups(shipped.config(), 200);
+    let widened = shipped.with_roughness_input()?;
+    check(&widened, &groups, Isa::detect(), 1, None, true)?;
+    let cfg = GimtpConfig { roughness_input: true, ..GimtpConfig::small() };
+    let model = seeded(&cfg, 9, &groups)?;
+    for isa in isas() {
+        check(&model, &groups, isa, 1, None, true)?;
+    }
+    Ok(())
+}
+
 #[test]
 fn paper_preset_matches_candle() -> TestResult {
     force_single_thread();
@@ -106,6 +123,7 @@ fn every_ablation_matches_candle() -> TestResult {
         ("no_future_encoder", GimtpConfig { no_future_encoder: true, ..base.clone() }),
         ("no_feature_fusion", GimtpConfig { no_feature_fusion: true, ..base.clone() }),
         ("no cv_residual, K = 3", GimtpConfig { cv_residual: false, cheb_k: 3, ..base.clone() }),
+        ("roughness input", GimtpConfig { roughness_input: true, ..base.clone() }),
         (
             "all three ablations",
             GimtpConfig { plain_gcn: true, no_future_encoder: true, no_feature_fusion: true, ..base.clone() },

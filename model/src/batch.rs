@@ -11,6 +11,7 @@ use crate::config::{
 use crate::error::{ModelError, Result};
 use crate::fusion::M_CHANNELS;
 use crate::graph::{build_supports, NodeState};
+use crate::roughness::history_roughness;
 
 /// One vehicle group to predict.
 #[derive(Debug, Clone)]
@@ -108,7 +109,8 @@ pub struct BatchTruth {
 /// Network inputs as tensors.
 #[derive(Debug, Clone)]
 pub struct Batch {
-    /// Raw features (B, T, N, 7): x, y, vx, vy, present, is_truck, is_motorcycle.
+    /// Raw features (B, T, N, C): x, y, vx, vy, present, is_truck, is_motorcycle, and the
+    /// history's roughness when the config asks for it (`cfg.in_features()` in all).
     pub features: Tensor,
     /// Presence (B, T, N, 1).
     pub mask: Tensor,
@@ -256,7 +258,8 @@ pub fn build_batch(
         return Err(ModelError::Input("empty batch".into()));
     }
     let (b, t, f, s) = (groups.len(), cfg.t_hist, cfg.f_fut, cfg.n_supports());
-    let mut feats = Vec::with_capacity(b * t * N_NODES * IN_FEATURES);
+    let c = cfg.in_features();
+    let mut feats = Vec::with_capacity(b * t * N_NODES * c);
     let mut mask = Vec::with_capacity(b * t * N_NODES);
     let mut sup = Vec::with_capacity(b * t * s * N_NODES * N_NODES);
     let mut vel = Vec::with_capacity(b * 2);
@@ -264,9 +267,13 @@ pub fn build_batch(
     let mut has = vec![0f32; b];
     for (gi, g) in groups.iter().enumerate() {
         validate_group(cfg, g)?;
+        let rough = cfg.roughness_input.then(|| history_roughness(&g.history));
         for step in &g.history {
-            for n in step {
+            for (i, n) in step.iter().enumerate() {
                 feats.extend(node_features(n));
+                if let Some(r) = rough {
+                    feats.push(if n.present { r[i] } else { 0.0 });
+                }
                 mask.push(if n.present { 1.0f32 } else { 0.0 });
             }
         }
@@ -291,7 +298,7 @@ pub fn build_batch(
     };
     debug_assert_eq!(CONTINUOUS_FEATURES, 4);
     Ok(Batch {
-        features: Tensor::from_vec(feats, (b, t, N_NODES, IN_FEATURES), dev)?,
+        features: Tensor::from_vec(feats, (b, t, N_NODES, c), dev)?,
         mask: Tensor::from_vec(mask, (b, t, N_NODES, 1), dev)?,
         supports: Tensor::from_vec(sup, (b * t, s * N_NODES, N_NODES), dev)?,
         target_vel: Tensor::from_vec(vel, (b, 2), dev)?,

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 
-/// Number of input features per node and step.
+/// Number of base input features per node and step (see [`GimtpConfig::in_features`]).
 ///
 /// `x, y, vx, vy` (target-at-T frame, metres and m/s), the presence flag, and two class flags
 /// (`is_truck`, `is_motorcycle`). The class flags are the extra features: the adjacency already
@@ -17,8 +17,8 @@ pub use lanecast_vocab::intention::{N_LATERAL, N_LONGITUDINAL, N_MODES};
 pub use lanecast_vocab::N_NODES;
 
 /// The architecture of the GIMTP network (candle-transformers style: sizes and switches only;
-/// how it is trained lives in the trainer's options). Nodes per group ([`N_NODES`]) and input
-/// features ([`IN_FEATURES`]) are constants of the model, not settings.
+/// how it is trained lives in the trainer's options). Nodes per group ([`N_NODES`]) and the base
+/// input features ([`IN_FEATURES`]) are constants of the model, not settings.
 ///
 /// Weights files written before the loss weights moved out (their `config` carries `alpha`,
 /// `beta`, `mse_warmup_epochs`, `n_nodes` and `in_features`) still load: unknown fields are
@@ -58,6 +58,11 @@ pub struct GimtpConfig {
     /// Decode the mean as a residual over the target's constant-velocity extrapolation.
     /// Not in the paper; it makes the network learn deviations from constant velocity.
     pub cv_residual: bool,
+    /// Give the encoders each node's history roughness ([`crate::roughness`]) as one more
+    /// input feature. Not in the paper. Left out of the JSON when off, so the files and config
+    /// hashes written before it existed stay as they were.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub roughness_input: bool,
     /// Mass per vehicle class in kg: car, truck, motorcycle (eq. 10).
     pub mass_kg: [f32; 3],
     /// Smallest gap (m) used in the denominator of the risk force (eq. 9-10).
@@ -88,6 +93,7 @@ impl GimtpConfig {
             no_future_encoder: false,
             no_feature_fusion: false,
             cv_residual: true,
+            roughness_input: false,
             mass_kg: [1500.0, 15000.0, 250.0],
             pr_min_gap: 1.0,
             log_sigma_min: -4.0,
@@ -134,6 +140,11 @@ impl GimtpConfig {
             "paper" => Some(Self::paper()),
             _ => None,
         }
+    }
+
+    /// Input features per node and step: [`IN_FEATURES`], plus the roughness when enabled.
+    pub fn in_features(&self) -> usize {
+        IN_FEATURES + usize::from(self.roughness_input)
     }
 
     /// Number of adjacency supports per step: 2K for the DGCN, 1 for the plain GCN.

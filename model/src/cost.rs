@@ -1,6 +1,6 @@
 //! Analytic cost of one forward pass.
 
-use crate::config::{GimtpConfig, IN_FEATURES, N_MODES, N_NODES};
+use crate::config::{GimtpConfig, N_MODES, N_NODES};
 use crate::decoder::GAUSS_PARAMS;
 use crate::fusion::M_CHANNELS;
 
@@ -13,7 +13,7 @@ use crate::fusion::M_CHANNELS;
 pub fn predict_flops_per_group(cfg: &GimtpConfig) -> u64 {
     let u = |v: usize| v as u64;
     let (t, f, n, s) = (u(cfg.t_hist), u(cfg.f_fut), u(N_NODES), u(cfg.n_supports()));
-    let (c_in, ch) = (u(IN_FEATURES), u(cfg.dgcn_hidden));
+    let (c_in, ch) = (u(cfg.in_features()), u(cfg.dgcn_hidden));
     let l = u(cfg.encoded_len());
     let p = 1 + u(N_MODES);
     let layer = |ci: u64, co: u64| 2 * t * s * n * n * ci + 2 * t * n * s * ci * co;

@@ -3,7 +3,7 @@
 use candle_core::{Module, Tensor};
 use candle_nn::{linear, Linear, VarBuilder};
 
-use crate::config::{GimtpConfig, IN_FEATURES};
+use crate::config::GimtpConfig;
 use crate::dgcn::DgcnStack;
 use crate::error::Result;
 
@@ -16,7 +16,7 @@ pub struct HistoryEncoder {
 impl HistoryEncoder {
     /// Creates `hist_encoder.layers.*`.
     pub fn new(cfg: &GimtpConfig, vb: VarBuilder) -> Result<Self> {
-        Ok(Self { dgcn: DgcnStack::new(IN_FEATURES, cfg.dgcn_hidden, cfg.n_supports(), vb)? })
+        Ok(Self { dgcn: DgcnStack::new(cfg.in_features(), cfg.dgcn_hidden, cfg.n_supports(), vb)? })
     }
 
     /// Eq. 17 on normalised, masked features `x` (B, T, N, C).
@@ -39,7 +39,7 @@ impl FutureEncoder {
     /// Creates `future_encoder.{layers.*, time_map, state_head}`.
     pub fn new(cfg: &GimtpConfig, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
-            dgcn: DgcnStack::new(IN_FEATURES, cfg.dgcn_hidden, cfg.n_supports(), vb.clone())?,
+            dgcn: DgcnStack::new(cfg.in_features(), cfg.dgcn_hidden, cfg.n_supports(), vb.clone())?,
             time_map: linear(cfg.t_hist, cfg.f_fut, vb.pp("time_map"))?,
             state_head: linear(cfg.dgcn_hidden, 4, vb.pp("state_head"))?,
         })

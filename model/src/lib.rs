@@ -21,6 +21,7 @@ pub mod intention;
 pub mod loss;
 pub mod model;
 pub mod predictor;
+pub mod roughness;
 pub mod stats;
 pub mod weights;
 

@@ -147,12 +147,10 @@ impl Gimtp {
         params.sort_by(|a, b| a.0.cmp(&b.0));
         let stats = FeatureStats::default();
         let times: Vec<f32> = (1..=cfg.f_fut).map(|k| k as f32 * cfg.dt).collect();
+        let (stats_mean, stats_inv_std) = stats_tensors(cfg, &stats, &device)?;
         Ok(Self {
-            stats_mean: Tensor::new(stats.mean.as_slice(), &device)?,
-            stats_inv_std: Tensor::new(
-                stats.std.iter().map(|s| 1.0 / s).collect::<Vec<f32>>().as_slice(),
-                &device,
-            )?,
+            stats_mean,
+            stats_inv_std,
             stats,
             modes_m: mode_intentions(cfg.f_fut, &device)?,
             cv_times: Tensor::from_vec(times, (1, 1, cfg.f_fut, 1), &device)?,
@@ -191,9 +189,7 @@ impl Gimtp {
     /// Replaces the feature normalisation statistics.
     pub fn with_feature_stats(mut self, stats: FeatureStats) -> Result<Self> {
         stats.validate()?;
-        self.stats_mean = Tensor::new(stats.mean.as_slice(), &self.device)?;
-        let inv: Vec<f32> = stats.std.iter().map(|s| 1.0 / s).collect();
-        self.stats_inv_std = Tensor::new(inv.as_slice(), &self.device)?;
+        (self.stats_mean, self.stats_inv_std) = stats_tensors(&self.cfg, &stats, &self.device)?;
         self.stats = stats;
         Ok(self)
     }
@@ -376,6 +372,15 @@ impl Gimtp {
 
 fn to3(v: &[f32]) -> [f32; 3] {
     [v.first().copied().unwrap_or(0.0), v.get(1).copied().unwrap_or(0.0), v.get(2).copied().unwrap_or(0.0)]
+}
+
+/// The normalisation's mean and 1 / std per input feature. The roughness is on its own fixed
+/// scale ([`crate::roughness`]) and passes through (mean 0, std 1), as the flags do.
+fn stats_tensors(cfg: &GimtpConfig, stats: &FeatureStats, dev: &Device) -> Result<(Tensor, Tensor)> {
+    let pad = cfg.in_features() - stats.mean.len();
+    let mean: Vec<f32> = stats.mean.iter().copied().chain(std::iter::repeat(0.0).take(pad)).collect();
+    let inv: Vec<f32> = stats.std.iter().map(|s| 1.0 / s).chain(std::iter::repeat(1.0).take(pad)).collect();
+    Ok((Tensor::new(mean.as_slice(), dev)?, Tensor::new(inv.as_slice(), dev)?))
 }
 
 /// Mode probability: the mean over the future steps of P_lat(t) * P_lon(t).

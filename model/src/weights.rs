@@ -229,6 +229,30 @@ impl Gimtp {
             .with_provenance(provenance))
     }
 
+    /// The same network given the history roughness as one more input ([`crate::roughness`]),
+    /// its weights zero: it predicts exactly what this one does until training moves them. The
+    /// start of a fine-tuning run that adds the input.
+    pub fn with_roughness_input(&self) -> Result<Self> {
+        let mut cfg = self.config().clone();
+        if cfg.roughness_input {
+            return Err(ModelError::Config("the network reads the roughness already".into()));
+        }
+        cfg.roughness_input = true;
+        let (c_in, s) = (self.config().in_features(), cfg.n_supports());
+        let mut tensors: HashMap<String, Tensor> =
+            self.named_parameters().iter().map(|(n, t)| (n.clone(), t.detach())).collect();
+        for (_, theta) in tensors.iter_mut().filter(|(n, _)| n.ends_with("encoder.layers.0.theta.weight")) {
+            // Columns are support-major (s * C_in + c): one zero column after each support's block.
+            let c_out = theta.dim(0)?;
+            let blocks = theta.reshape((c_out, s, c_in))?;
+            let zero = Tensor::zeros((c_out, s, 1), DType::F32, theta.device())?;
+            *theta = Tensor::cat(&[&blocks, &zero], 2)?.reshape((c_out, s * (c_in + 1)))?;
+        }
+        Ok(Self::from_tensors(&cfg, tensors, None)?
+            .with_feature_stats(self.feature_stats().clone())?
+            .with_provenance(self.provenance().clone()))
+    }
+
     /// Serialises the model with `provenance` (merged over the model's own provenance).
     pub fn to_safetensors_bytes(&self, provenance: &BTreeMap<String, String>) -> Result<Vec<u8>> {
         let mut prov = self.provenance().clone();

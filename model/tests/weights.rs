@@ -164,3 +164,30 @@ fn sigma_scale_multiplies_sigmas_only() -> TestResult {
     assert!(err.to_string().contains("positive"), "{err}");
     Ok(())
 }
+
+/// Widening by the roughness input adds zero weights: the predictions stay, the file round
+/// trips with the input, and configs without it serialise (and hash) as before it existed.
+#[test]
+fn roughness_input_starts_at_zero_and_round_trips() -> TestResult {
+    force_single_thread();
+    let (groups, _) = scenes(&tiny(), 3);
+    let model = Gimtp::init_seeded(&tiny(), 7)?.with_feature_stats(FeatureStats::from_groups(&groups))?;
+    assert!(!model.config().to_json().contains("roughness"), "{}", model.config().to_json());
+    let widened = model.with_roughness_input()?;
+    assert!(widened.config().roughness_input);
+    assert_eq!(widened.parameter_count(), model.parameter_count() + 2 * 4 * tiny().dgcn_hidden);
+    for (a, b) in model.predict(&groups)?.iter().zip(widened.predict(&groups)?) {
+        for (g, h) in a.fused.iter().zip(&b.fused) {
+            for k in 0..2 {
+                assert!((g.mu[k] - h.mu[k]).abs() < 1e-5 && (g.sigma[k] - h.sigma[k]).abs() < 1e-5);
+            }
+        }
+        assert_eq!(a.interaction_history, b.interaction_history);
+    }
+    let back = Gimtp::from_safetensors_bytes(&widened.to_safetensors_bytes(&BTreeMap::new())?)?;
+    assert_eq!(back.config(), widened.config());
+    assert_eq!(prediction_bits(&back)?, prediction_bits(&widened)?);
+    let err = widened.with_roughness_input().expect_err("twice");
+    assert!(err.to_string().contains("already"), "{err}");
+    Ok(())
+}

@@ -29,15 +29,26 @@ impl InitWeights {
             .map_err(|source| TrainError::Io { path: path.display().to_string(), source })?;
         let named = |e: &dyn std::fmt::Display| TrainError::Setup(format!("--init {}: {e}", path.display()));
         let config = read_metadata(&bytes).map_err(|e| named(&e))?.config;
+        let fingerprint = format!("{:016x}", fnv1a64(&bytes));
+        let widen = requested.roughness_input && !config.roughness_input;
         let want = GimtpConfig {
             log_sigma_min: config.log_sigma_min,
             log_sigma_max: config.log_sigma_max,
+            roughness_input: requested.roughness_input && !widen,
             ..requested.clone()
         };
         if let Some(d) = first_difference_in("the file", &config, &want) {
             return Err(named(&format!("not the network asked for: {d}")));
         }
-        Ok(Self { path: path.to_path_buf(), fingerprint: format!("{:016x}", fnv1a64(&bytes)), bytes, config })
+        if !widen {
+            return Ok(Self { path: path.to_path_buf(), fingerprint, bytes, config });
+        }
+        // The file's network, extended by the roughness input with zero weights.
+        let widened = Gimtp::from_safetensors_bytes(&bytes)
+            .and_then(|m| m.with_roughness_input())
+            .and_then(|m| m.to_safetensors_bytes(&Default::default()))
+            .map_err(|e| named(&e))?;
+        Ok(Self { path: path.to_path_buf(), fingerprint, bytes: widened, config: GimtpConfig { roughness_input: true, ..config } })
     }
 
     /// The file's model with every parameter a `Var` of the (empty) `varmap`.
