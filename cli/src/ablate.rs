@@ -101,13 +101,12 @@ fn run_variant(
     test: &[Sample],
 ) -> anyhow::Result<Row> {
     let tag = ablation.unwrap_or("full");
-    let model_args =
-        ModelArgs {
-            preset: args.preset.clone(),
-            ablation: ablation.map(String::from),
-            log_sigma_min: None,
-            roughness_input: false,
-        };
+    let model_args = ModelArgs {
+        preset: args.preset.clone(),
+        ablation: ablation.map(String::from),
+        log_sigma_min: None,
+        roughness_input: false,
+    };
     let cfg = model_args.config()?;
     println!("\n== {name} ({tag})");
     let provenance = provenance(&args.cache, &model_args, &args.schedule);

@@ -23,18 +23,24 @@ pub struct InitWeights {
 
 impl InitWeights {
     /// Reads `path` and checks it holds the `requested` network. The log-sigma clamps are the
-    /// file's: a sigma calibration moves them along with the weights it scales.
+    /// file's: a sigma calibration moves them along with the weights it scales. A request for
+    /// the roughness input widens a file without it (zero weights: the same predictions).
     pub fn read(path: &Path, requested: &GimtpConfig) -> Result<Self, TrainError> {
         let bytes = std::fs::read(path)
             .map_err(|source| TrainError::Io { path: path.display().to_string(), source })?;
         let named = |e: &dyn std::fmt::Display| TrainError::Setup(format!("--init {}: {e}", path.display()));
         let config = read_metadata(&bytes).map_err(|e| named(&e))?.config;
         let fingerprint = format!("{:016x}", fnv1a64(&bytes));
+        if config.roughness_input && !requested.roughness_input {
+            return Err(named(
+                &"the file's network reads the roughness input: ask for it (--roughness-input)",
+            ));
+        }
         let widen = requested.roughness_input && !config.roughness_input;
         let want = GimtpConfig {
             log_sigma_min: config.log_sigma_min,
             log_sigma_max: config.log_sigma_max,
-            roughness_input: requested.roughness_input && !widen,
+            roughness_input: config.roughness_input,
             ..requested.clone()
         };
         if let Some(d) = first_difference_in("the file", &config, &want) {
@@ -48,7 +54,12 @@ impl InitWeights {
             .and_then(|m| m.with_roughness_input())
             .and_then(|m| m.to_safetensors_bytes(&Default::default()))
             .map_err(|e| named(&e))?;
-        Ok(Self { path: path.to_path_buf(), fingerprint, bytes: widened, config: GimtpConfig { roughness_input: true, ..config } })
+        Ok(Self {
+            path: path.to_path_buf(),
+            fingerprint,
+            bytes: widened,
+            config: GimtpConfig { roughness_input: true, ..config },
+        })
     }
 
     /// The file's model with every parameter a `Var` of the (empty) `varmap`.

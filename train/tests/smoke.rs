@@ -51,7 +51,10 @@ fn options(out_dir: PathBuf, epochs: usize) -> TrainOptions {
 }
 
 fn param_bits(path: &std::path::Path) -> Vec<u32> {
-    let m = Gimtp::from_file(path).expect("weights load");
+    param_bits_of(&Gimtp::from_file(path).expect("weights load"))
+}
+
+fn param_bits_of(m: &Gimtp) -> Vec<u32> {
     m.named_parameters()
         .iter()
         .flat_map(|(_, t)| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
@@ -239,6 +242,23 @@ fn fine_tuning_starts_from_the_init_weights() {
     let other = TrainOptions { init: Some(file.clone()), ..options(dir.join("wider"), 1) };
     let err = train(&wider, half, val, &other, &mut quiet).expect_err("another network");
     assert!(err.to_string().contains("`mlp_v` is 64 in the file and 128 now"), "{err}");
+
+    // Asking for the roughness input widens the file's network by it, with zero weights; a
+    // file that has it is refused by a run that does not ask for it.
+    let rough = GimtpConfig { roughness_input: true, ..GimtpConfig::small() };
+    let widened =
+        TrainOptions { init: Some(file.clone()), learning_rate: 0.0, ..options(dir.join("rough"), 1) };
+    train(&rough, half, val, &widened, &mut quiet).expect("fine-tune with the roughness input");
+    let tuned = Gimtp::from_file(widened.out_dir.join(files::LAST)).expect("last");
+    assert_eq!(tuned.config(), &GimtpConfig { roughness_input: true, ..calibrated.config().clone() });
+    assert_eq!(
+        param_bits(&widened.out_dir.join(files::LAST)),
+        param_bits_of(&calibrated.with_roughness_input().expect("widen"))
+    );
+    let back =
+        TrainOptions { init: Some(widened.out_dir.join(files::LAST)), ..options(dir.join("unrough"), 1) };
+    let err = train(&GimtpConfig::small(), half, val, &back, &mut quiet).expect_err("a roughness file");
+    assert!(err.to_string().contains("reads the roughness input"), "{err}");
 
     // The same network in another file (its provenance differs): a resume must not switch.
     let copy = dir.join("copy.safetensors");
