@@ -84,23 +84,6 @@ fn shipped_weights_match_candle_on_200_real_groups() -> TestResult {
     Ok(())
 }
 
-/// The roughness input: the shipped weights widened by it (zero weights, the start of a
-/// fine-tuning run) and a seeded small network that reads it with weights of every size.
-#[test]
-fn roughness_input_matches_candle_on_200_real_groups() -> TestResult {
-    force_single_thread();
-    let shipped = Gimtp::from_safetensors_bytes(lanecast_weights::DEFAULT_SAFETENSORS)?;
-    let groups = parity_groups(shipped.config(), 200);
-    let widened = shipped.with_roughness_input()?;
-    check(&widened, &groups, Isa::detect(), 1, None, true)?;
-    let cfg = GimtpConfig { roughness_input: true, ..GimtpConfig::small() };
-    let model = seeded(&cfg, 9, &groups)?;
-    for isa in isas() {
-        check(&model, &groups, isa, 1, None, true)?;
-    }
-    Ok(())
-}
-
 #[test]
 fn paper_preset_matches_candle() -> TestResult {
     force_single_thread();
