@@ -378,8 +378,8 @@ fn to3(v: &[f32]) -> [f32; 3] {
 /// scale ([`crate::roughness`]) and passes through (mean 0, std 1), as the flags do.
 fn stats_tensors(cfg: &GimtpConfig, stats: &FeatureStats, dev: &Device) -> Result<(Tensor, Tensor)> {
     let pad = cfg.in_features() - stats.mean.len();
-    let mean: Vec<f32> = stats.mean.iter().copied().chain(std::iter::repeat(0.0).take(pad)).collect();
-    let inv: Vec<f32> = stats.std.iter().map(|s| 1.0 / s).chain(std::iter::repeat(1.0).take(pad)).collect();
+    let mean: Vec<f32> = stats.mean.iter().copied().chain(std::iter::repeat_n(0.0, pad)).collect();
+    let inv: Vec<f32> = stats.std.iter().map(|s| 1.0 / s).chain(std::iter::repeat_n(1.0, pad)).collect();
     Ok((Tensor::new(mean.as_slice(), dev)?, Tensor::new(inv.as_slice(), dev)?))
 }
 

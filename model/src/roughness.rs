@@ -40,7 +40,7 @@ fn node_roughness(history: &[[NodeState; N_NODES]], n: usize) -> f32 {
         history.windows(3).filter_map(move |w| {
             let [a, b, c] = [w[0][n], w[1][n], w[2][n]];
             (a.present && b.present && c.present)
-                .then(|| [a.pos.x - 2.0 * b.pos.x + c.pos.x, a.pos.y - 2.0 * b.pos.y + c.pos.y])
+                .then_some([a.pos.x - 2.0 * b.pos.x + c.pos.x, a.pos.y - 2.0 * b.pos.y + c.pos.y])
         })
     };
     let count = second_differences().count();
