@@ -165,7 +165,7 @@ impl Gimtp {
     /// The same network on detached views of the parameters (shared storage, no backprop
     /// graph): what inference on a model under training should run on.
     pub fn detached(&self) -> Result<Self> {
-        self.rebuilt(|_, t| Ok(t))
+        self.rebuilt(&self.cfg, |_, t| Ok(t))
     }
 
     /// [`Gimtp::detached`] with `offset` added to the lateral intention logits (the bias of
@@ -173,16 +173,24 @@ impl Gimtp {
     /// ([`crate::LossConfig::lateral_logit_offset`]).
     pub fn with_lateral_logit_offset(&self, offset: [f32; 3]) -> Result<Self> {
         let shift = Tensor::new(&offset, &self.device)?;
-        self.rebuilt(|name, t| if name == "intention.lat_mlp.2.bias" { Ok((t + &shift)?) } else { Ok(t) })
+        self.rebuilt(
+            &self.cfg,
+            |name, t| if name == "intention.lat_mlp.2.bias" { Ok((t + &shift)?) } else { Ok(t) },
+        )
     }
 
-    /// The same network on detached views of the parameters, each passed through `edit`.
-    fn rebuilt(&self, edit: impl Fn(&str, Tensor) -> Result<Tensor>) -> Result<Self> {
+    /// The network of `cfg` (this one's, or one it was edited into) on detached views of the
+    /// parameters, each passed through `edit`, with this one's statistics and provenance.
+    pub(crate) fn rebuilt(
+        &self,
+        cfg: &GimtpConfig,
+        edit: impl Fn(&str, Tensor) -> Result<Tensor>,
+    ) -> Result<Self> {
         let mut tensors = HashMap::with_capacity(self.params.len());
         for (k, t) in &self.params {
             tensors.insert(k.clone(), edit(k, t.detach())?);
         }
-        let model = Self::new(&self.cfg, VarBuilder::from_tensors(tensors, DType::F32, &self.device))?;
+        let model = Self::new(cfg, VarBuilder::from_tensors(tensors, DType::F32, &self.device))?;
         Ok(model.with_feature_stats(self.stats.clone())?.with_provenance(self.provenance.clone()))
     }
 

@@ -212,21 +212,22 @@ impl Gimtp {
         let mut cfg = self.config().clone();
         cfg.log_sigma_min += shift;
         cfg.log_sigma_max += shift;
-        let mut tensors: HashMap<String, Tensor> =
-            self.named_parameters().iter().map(|(n, t)| (n.clone(), t.detach())).collect();
-        let bias = tensors
-            .get_mut(SIGMA_BIAS)
-            .ok_or_else(|| ModelError::Weights(format!("no `{SIGMA_BIAS}` to fold a sigma scale into")))?;
-        let mut b: Vec<f32> = bias.to_vec1()?;
-        b[2] += shift;
-        b[3] += shift;
-        *bias = Tensor::from_vec(b, 5, bias.device())?;
+        if !self.named_parameters().iter().any(|(n, _)| n == SIGMA_BIAS) {
+            return werr(format!("no `{SIGMA_BIAS}` to fold a sigma scale into"));
+        }
         let mut provenance = self.provenance().clone();
         let before: f32 = provenance.get("sigma_scale").and_then(|v| v.parse().ok()).unwrap_or(1.0);
         provenance.insert("sigma_scale".into(), (before * scale).to_string());
-        Ok(Self::from_tensors(&cfg, tensors, None)?
-            .with_feature_stats(self.feature_stats().clone())?
-            .with_provenance(provenance))
+        let model = self.rebuilt(&cfg, |name, bias| {
+            if name != SIGMA_BIAS {
+                return Ok(bias);
+            }
+            let mut b: Vec<f32> = bias.to_vec1()?;
+            b[2] += shift;
+            b[3] += shift;
+            Ok(Tensor::from_vec(b, 5, bias.device())?)
+        })?;
+        Ok(model.with_provenance(provenance))
     }
 
     /// The same network given the history roughness as one more input ([`crate::roughness`]),
@@ -239,18 +240,16 @@ impl Gimtp {
         }
         cfg.roughness_input = true;
         let (c_in, s) = (self.config().in_features(), cfg.n_supports());
-        let mut tensors: HashMap<String, Tensor> =
-            self.named_parameters().iter().map(|(n, t)| (n.clone(), t.detach())).collect();
-        for (_, theta) in tensors.iter_mut().filter(|(n, _)| n.ends_with("encoder.layers.0.theta.weight")) {
+        self.rebuilt(&cfg, |name, theta| {
+            if !name.ends_with("encoder.layers.0.theta.weight") {
+                return Ok(theta);
+            }
             // Columns are support-major (s * C_in + c): one zero column after each support's block.
             let c_out = theta.dim(0)?;
             let blocks = theta.reshape((c_out, s, c_in))?;
             let zero = Tensor::zeros((c_out, s, 1), DType::F32, theta.device())?;
-            *theta = Tensor::cat(&[&blocks, &zero], 2)?.reshape((c_out, s * (c_in + 1)))?;
-        }
-        Ok(Self::from_tensors(&cfg, tensors, None)?
-            .with_feature_stats(self.feature_stats().clone())?
-            .with_provenance(self.provenance().clone()))
+            Ok(Tensor::cat(&[&blocks, &zero], 2)?.reshape((c_out, s * (c_in + 1)))?)
+        })
     }
 
     /// Serialises the model with `provenance` (merged over the model's own provenance).
