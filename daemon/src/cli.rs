@@ -11,7 +11,7 @@ use crate::reload::{ReloadSpec, Reloader};
 use crate::{DaemonConfig, Engine, Server};
 use anyhow::Context;
 use clap::{CommandFactory, FromArgMatches, Parser};
-use tracing::info;
+use tracing::{info, warn};
 
 /// Serves GIMTP trajectory predictions over iceoryx2 shared memory.
 ///
@@ -248,6 +248,10 @@ fn serve() -> anyhow::Result<()> {
         config.batch_slice_ms,
         config.compute_threads,
     );
+    match crate::access::Access::of_this_process() {
+        Ok(access) => info!("access: {access}"),
+        Err(e) => warn!("access: the modes of the shared memory could not be read: {e}"),
+    }
     crate::systemd::ready(&format!(
         "serving '{}' with model {:016x}",
         config.service,

@@ -17,6 +17,7 @@
 //! - [`systemd`]: readiness and watchdog notifications under systemd.
 //! - [`alloc_audit`]: the marked allocations of the serving path.
 
+pub mod access;
 pub mod admission;
 pub mod alloc_audit;
 pub mod cli;

@@ -4,9 +4,10 @@
 //! says why.
 #![allow(clippy::unwrap_used)]
 
+use std::io::BufRead;
 use std::os::unix::fs::MetadataExt;
 use std::os::unix::process::CommandExt;
-use std::process::Command;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use lanecast_client::{Client, ClientConfig, ClientError};
@@ -130,4 +131,26 @@ fn shared_memory_is_the_daemons_user_only_and_others_are_told_why() {
     } else {
         println!("not root: the other-user check needs root to switch users and was not run");
     }
+}
+
+#[test]
+fn the_daemon_reports_who_can_connect() {
+    let mut child = Command::new(daemon_exe!())
+        .args(["--service", &unique_service("who"), "--wait", "block"])
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let line = stderr.lines().map_while(Result::ok).find(|l| l.contains("access:"));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let line = line.expect("lanecastd stopped without its access line");
+    let uid = std::fs::metadata("/proc/self").unwrap().uid();
+    println!("{line}");
+    assert!(line.contains("mode 0600:"), "{line}");
+    let who =
+        if uid == 0 { "only root can connect".to_string() } else { format!("only uid {uid} (and root)") };
+    assert!(line.contains(&who), "expected '{who}' in: {line}");
 }
