@@ -16,6 +16,7 @@
 //! - [`metrics`]: the Prometheus exporter (`--metrics-addr`).
 //! - [`systemd`]: readiness and watchdog notifications under systemd.
 //! - [`alloc_audit`]: the marked allocations of the serving path.
+//! - [`access`]: who can connect, from the owners and modes of the mapped shared memory.
 
 pub mod access;
 pub mod admission;

@@ -142,9 +142,11 @@ fn the_daemon_reports_who_can_connect() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
-    let line = stderr.lines().map_while(Result::ok).find(|l| l.contains("access:"));
-    child.kill().unwrap();
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let line = lines.by_ref().map_while(Result::ok).find(|l| l.contains("access:"));
+    // SAFETY: plain kill(2) on our own child; a clean stop removes its shared memory.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    lines.for_each(drop);
     child.wait().unwrap();
     let line = line.expect("lanecastd stopped without its access line");
     let uid = std::fs::metadata("/proc/self").unwrap().uid();
