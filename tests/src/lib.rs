@@ -163,8 +163,7 @@ impl Daemon {
     }
 
     pub fn terminate(&mut self) -> std::process::ExitStatus {
-        // SAFETY: plain kill(2) on our own child.
-        unsafe { libc::kill(self.pid() as i32, libc::SIGTERM) };
+        sigterm(&self.child);
         self.child.wait().expect("waiting for lanecastd")
     }
 }
@@ -181,6 +180,16 @@ impl Drop for Daemon {
 /// `LANECAST_DAEMON_ARGS` (split on whitespace) comes after `args`, so a suite can be run
 /// against another configuration (e.g. `--batch-slice-ms 2`) without editing it.
 pub fn start(exe: &str, service: &str, args: &[String], cwd: Option<&Path>) -> Child {
+    let mut cmd = daemon_command(exe, service, args);
+    if let Some(dir) = cwd {
+        cmd.current_dir(dir);
+    }
+    cmd.spawn().expect("spawning lanecastd")
+}
+
+/// The command [`start`] runs: its log (`LANECAST_DAEMON_LOG`, default errors only) on this
+/// process's stderr, its stdout discarded.
+pub fn daemon_command(exe: &str, service: &str, args: &[String]) -> Command {
     let extra = std::env::var("LANECAST_DAEMON_ARGS").unwrap_or_default();
     let mut cmd = Command::new(exe);
     cmd.args(["--service", service, "--wait", "block"])
@@ -189,10 +198,13 @@ pub fn start(exe: &str, service: &str, args: &[String], cwd: Option<&Path>) -> C
         .env("RUST_LOG", std::env::var("LANECAST_DAEMON_LOG").unwrap_or_else(|_| "error".into()))
         .stdout(Stdio::null())
         .stderr(Stdio::inherit());
-    if let Some(dir) = cwd {
-        cmd.current_dir(dir);
-    }
-    cmd.spawn().expect("spawning lanecastd")
+    cmd
+}
+
+/// Asks a daemon process to stop (SIGTERM: a clean stop removes its shared memory).
+pub fn sigterm(child: &Child) {
+    // SAFETY: plain kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
 }
 
 /// Retries `predict` until it succeeds (the daemon may still be starting); panics after

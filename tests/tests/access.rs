@@ -12,7 +12,9 @@ use std::time::{Duration, Instant};
 
 use lanecast_client::{Client, ClientConfig, ClientError};
 use lanecast_schema::Status;
-use lanecast_system_tests::{client_exe, daemon_exe, highway_group, start, unique_service, Daemon, GIVE_UP};
+use lanecast_system_tests::{
+    client_exe, daemon_command, daemon_exe, highway_group, sigterm, start, unique_service, Daemon, GIVE_UP,
+};
 
 /// A scratch directory removed at the end.
 struct Scratch(std::path::PathBuf);
@@ -135,17 +137,14 @@ fn shared_memory_is_the_daemons_user_only_and_others_are_told_why() {
 
 #[test]
 fn the_daemon_reports_who_can_connect() {
-    let mut child = Command::new(daemon_exe!())
-        .args(["--service", &unique_service("who"), "--wait", "block"])
+    let mut child = daemon_command(daemon_exe!(), &unique_service("who"), &[])
         .env("RUST_LOG", "info")
-        .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
     let line = lines.by_ref().map_while(Result::ok).find(|l| l.contains("access:"));
-    // SAFETY: plain kill(2) on our own child; a clean stop removes its shared memory.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    sigterm(&child);
     lines.for_each(drop);
     child.wait().unwrap();
     let line = line.expect("lanecastd stopped without its access line");
