@@ -44,6 +44,7 @@ pub(crate) struct Scratch {
     packed_projh: Buf,
     e: Buf,
     xp: Buf,
+    hh: Buf,
     hout: Buf,
     d2h: Buf,
     raw: Buf,
@@ -85,6 +86,7 @@ impl Scratch {
             packed_projh: b(packed_len(l, c.mlp_d1)),
             e: b(rows * c.mlp_d1),
             xp: b(cap * PASSES * net.gru_ih.n),
+            hh: b(cap * PASSES * net.gru_ih.n),
             hout: b(rows * net.gru_blocks * GRU_UNITS),
             d2h: b(rows * c.mlp_d2),
             raw: b(rows * 5),
@@ -451,6 +453,7 @@ impl Network {
                 xp,
                 xp_ld: xpw,
                 w: self.gru_hh.ptr(),
+                hh: s.hh.mut_ptr(),
                 b_hn: self.gru_b_hn.ptr(),
                 h_out: unsafe { hout.add(step * gp) },
             };

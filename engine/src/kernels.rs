@@ -4,9 +4,11 @@
 //!   [`NR`] columns, k-major, so the micro-kernel streams B with aligned full-vector loads and
 //!   broadcasts A from row-major memory (no packing of A: every A here is written by us in the
 //!   layout the kernel reads).
-//! - [`Isa::gru_step`]: one GRU step (eq. 29) for every sequence, the hidden product and the
-//!   gates in one pass: its weight panels interleave the r, z and n columns of 16 hidden units,
-//!   so a tile holds all three gate pre-activations of the same units in registers.
+//! - [`Isa::gru_step`]: one GRU step (eq. 29) for every sequence. Its columns interleave the r, z
+//!   and n gates of 16 hidden units. With AVX-512 (and portable code) the hidden product and the
+//!   gates run in one pass, a tile holding all three gate pre-activations of the same units in
+//!   registers; with AVX2 the product is a plain GEMM and the gates a second pass
+//!   ([`GruPacking`]).
 //! - [`Isa::diffuse`]: the supports of one step applied to the present nodes' features, written
 //!   directly in the (node, support * channel) layout of eq. 13's fused matmul (no permute copy).
 //! - [`Isa::lmul`]: a small left multiplication out = W X + b (the learned time maps).
@@ -83,8 +85,10 @@ pub(crate) struct GruArgs {
     /// weights (`xp_ld` apart).
     pub xp: *const f32,
     pub xp_ld: usize,
-    /// Packed W_hh: `blocks` blocks of `hidden * 48` floats.
+    /// Packed W_hh in the instruction set's [`GruPacking`].
     pub w: *const f32,
+    /// `rows` rows of `blocks * 48` floats for the hidden products ([`GruPacking::Panels`] only).
+    pub hh: *mut f32,
     /// b_hh of the n gate, padded to `blocks * 16`.
     pub b_hn: *const f32,
     pub h_out: *mut f32,
@@ -386,6 +390,60 @@ unsafe fn gru_gates<S: Simd, const VG: usize>(
     }
 }
 
+/// The hidden product as a GEMM into `hh`, then the gates of each row in two passes. Measured
+/// on a Zen 2/3 VM (AVX2, small preset, batch 32): in the fused tile of 3 rows the gates were
+/// more than half the step's time, their chain r -> n -> h (about 170 cycles of latency per
+/// vector) stalling the next tile's FMAs. Here the GEMM runs with its 6 x 16 tiles, and every
+/// r and z of a row is computed before any n, so the sigmoids are independent and overlap.
+/// Every sum is the fused tile's, in the same order.
+#[inline(always)]
+unsafe fn gru_split<S: Simd, const MR: usize, const NV: usize>(g: &GruArgs) {
+    let (l, width) = (S::LANES, g.blocks * 3 * GRU_UNITS);
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        if g.h_prev.is_null() {
+            std::ptr::write_bytes(g.hh, 0, g.rows * width);
+        } else {
+            let args = GemmArgs {
+                m: g.rows,
+                k: g.hidden,
+                n: width,
+                a: g.h_prev,
+                lda: g.ld_h,
+                b: g.w,
+                c: g.hh,
+                ldc: width,
+                ep: Epilogue::NONE,
+                k_runs: std::ptr::null(),
+                k_run_count: 0,
+            };
+            gemm_generic::<S, MR, NV>(&args);
+        }
+        for row in 0..g.rows {
+            let (hh, xp) = (g.hh.add(row * width), g.xp.add(row * g.xp_ld));
+            for blk in 0..g.blocks {
+                for c in (blk * 3 * GRU_UNITS..blk * 3 * GRU_UNITS + 2 * GRU_UNITS).step_by(l) {
+                    S::store(hh.add(c), S::sigmoid(S::add(S::load(xp.add(c)), S::load(hh.add(c)))));
+                }
+            }
+            for blk in 0..g.blocks {
+                for u in (0..GRU_UNITS).step_by(l) {
+                    let (c, unit) = (blk * 3 * GRU_UNITS + u, blk * GRU_UNITS + u);
+                    let (r, z) = (S::load(hh.add(c)), S::load(hh.add(c + GRU_UNITS)));
+                    let hn = S::add(S::load(hh.add(c + 2 * GRU_UNITS)), S::load(g.b_hn.add(unit)));
+                    let n = S::tanh(S::add(S::load(xp.add(c + 2 * GRU_UNITS)), S::mul(r, hn)));
+                    let hp = if g.h_prev.is_null() {
+                        S::zero()
+                    } else {
+                        S::load(g.h_prev.add(row * g.ld_h + unit))
+                    };
+                    S::store(g.h_out.add(row * g.ld_h + unit), S::add(n, S::mul(z, S::sub(hp, n))));
+                }
+            }
+        }
+    }
+}
+
 /// MR rows x VG vectors of each gate per tile: AVX-512 covers a 16-unit block with one vector,
 /// AVX2 covers half a block with 3 rows (9 accumulators, 3 of W, 1 of h: with 4 rows, 16
 /// registers in all, LLVM spilled an accumulator and the kernel ran at half speed).
@@ -605,7 +663,7 @@ impl Isa {
 
 macro_rules! entry_points {
     ($(#[$attr:meta])* $name:ident, $s:ty, mr = $mr:literal, nv = $nv:literal, narrow_mr = $nmr:literal,
-     gru_mr = $gmr:literal, vg = $vg:literal) => {
+     gru_mr = $gmr:literal, vg = $vg:literal, gru = $gru:expr) => {
         mod $name {
             #[allow(unused_imports)]
             use super::*;
@@ -623,7 +681,12 @@ macro_rules! entry_points {
             $(#[$attr])*
             pub(super) unsafe fn gru_step(g: &GruArgs) {
                 // SAFETY: as above.
-                unsafe { gru_generic::<$s, $gmr, $vg>(g) }
+                unsafe {
+                    match $gru {
+                        GruPacking::Blocks => gru_generic::<$s, $gmr, $vg>(g),
+                        GruPacking::Panels => gru_split::<$s, $mr, $nv>(g),
+                    }
+                }
             }
             $(#[$attr])*
             pub(super) unsafe fn diffuse(d: &DiffuseArgs) {
@@ -653,7 +716,8 @@ entry_points!(
     nv = 2,
     narrow_mr = 14,
     gru_mr = 8,
-    vg = 1
+    vg = 1,
+    gru = GruPacking::Blocks
 );
 #[cfg(target_arch = "x86_64")]
 entry_points!(
@@ -664,9 +728,19 @@ entry_points!(
     nv = 2,
     narrow_mr = 12,
     gru_mr = 3,
-    vg = 1
+    vg = 1,
+    gru = GruPacking::Panels
 );
-entry_points!(portable, crate::simd::Portable, mr = 4, nv = 4, narrow_mr = 4, gru_mr = 2, vg = 2);
+entry_points!(
+    portable,
+    crate::simd::Portable,
+    mr = 4,
+    nv = 4,
+    narrow_mr = 4,
+    gru_mr = 2,
+    vg = 2,
+    gru = GruPacking::Blocks
+);
 
 macro_rules! dispatch {
     ($isa:expr, $f:ident($($arg:expr),*)) => {
@@ -684,7 +758,23 @@ macro_rules! dispatch {
     };
 }
 
+/// How W_hh is packed for [`Isa::gru_step`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum GruPacking {
+    /// `blocks` blocks of `hidden * 48` floats, for the fused tile.
+    Blocks,
+    /// The GEMM's panels ([`crate::packed::pack_into`]) of the interleaved columns.
+    Panels,
+}
+
 impl Isa {
+    pub(crate) fn gru_packing(self) -> GruPacking {
+        match self {
+            Self::Avx2 => GruPacking::Panels,
+            _ => GruPacking::Blocks,
+        }
+    }
+
     /// # Safety
     /// `g` describes valid, non-overlapping buffers (except `ep.pre == c`, read before write),
     /// and `self.is_supported()`.

@@ -9,7 +9,7 @@ use lanecast_model::fusion::M_CHANNELS;
 use lanecast_model::{FeatureStats, Gimtp, GimtpConfig};
 
 use crate::error::{EngineError, Result};
-use crate::kernels::{Isa, GRU_UNITS};
+use crate::kernels::{GruPacking, Isa, GRU_UNITS};
 use crate::packed::{gru_column, pack_gru_hidden, Buf, Linear};
 
 /// Decode passes: the fused trajectory, then the nine modes 3 * lat + lon.
@@ -60,6 +60,7 @@ pub struct Network {
     pub(crate) fusion: Option<FusionWeights>,
     /// W_ih in GRU blocks, with b_ih and the r, z parts of b_hh folded into its bias.
     pub(crate) gru_ih: Linear,
+    /// W_hh in the columns of `gru_ih`, packed for the ISA's [`GruPacking`].
     pub(crate) gru_hh: Buf,
     pub(crate) gru_b_hn: Buf,
     pub(crate) gru_blocks: usize,
@@ -190,7 +191,12 @@ impl Network {
             mode_addend,
             fusion,
             gru_ih,
-            gru_hh: pack_gru_hidden(w_hh, g),
+            gru_hh: match isa.gru_packing() {
+                GruPacking::Blocks => pack_gru_hidden(w_hh, g),
+                GruPacking::Panels => {
+                    Linear::new(w_hh, 3 * g, g, None, blocks * 3 * GRU_UNITS, |c| gru_column(c, g)).w
+                }
+            },
             gru_b_hn,
             gru_blocks: blocks,
             d2: [

@@ -72,11 +72,18 @@ pub(crate) trait Simd: Copy {
     }
 
     /// e^x (Cephes' expf: range reduction by ln 2, degree-5 polynomial; about 1 ulp).
-    // The constants as Cephes publishes them.
-    #[allow(clippy::excessive_precision)]
     #[inline(always)]
     unsafe fn exp(x: Self::V) -> Self::V {
         let x = Self::min(Self::max(x, Self::splat(-87.3)), Self::splat(88.37));
+        let (p, n) = Self::exp_reduced(x);
+        Self::scale_pow2(p, n)
+    }
+
+    /// `(p, n)` with e^x = p 2^n, n = round(x / ln 2).
+    // The constants as Cephes publishes them.
+    #[allow(clippy::excessive_precision)]
+    #[inline(always)]
+    unsafe fn exp_reduced(x: Self::V) -> (Self::V, Self::V) {
         let n = Self::round(Self::mul(x, Self::splat(std::f32::consts::LOG2_E)));
         let r = Self::fma(n, Self::splat(-0.693_359_375), x);
         let r = Self::fma(n, Self::splat(2.121_944_4e-4), r);
@@ -86,15 +93,17 @@ pub(crate) trait Simd: Copy {
         p = Self::fma(p, r, Self::splat(4.166_579_6e-2));
         p = Self::fma(p, r, Self::splat(1.666_666_5e-1));
         p = Self::fma(p, r, Self::splat(5.000_000_1e-1));
-        let p = Self::fma(p, Self::mul(r, r), Self::add(r, Self::splat(1.0)));
-        Self::scale_pow2(p, n)
+        (Self::fma(p, Self::mul(r, r), Self::add(r, Self::splat(1.0))), n)
     }
 
-    /// 1 / (1 + e^-x), the same formula as candle's sigmoid.
+    /// 1 / (1 + e^-x), the same formula as candle's sigmoid, with e^-x taken on [-17.5, 17.5]
+    /// only: there 2^n is one exponent field, and outside it the sigmoid is within 2.6e-8 (a
+    /// fifth of an ulp of 1) of 0 or 1.
     #[inline(always)]
     unsafe fn sigmoid(x: Self::V) -> Self::V {
-        let one = Self::splat(1.0);
-        Self::recip(Self::add(one, Self::exp(Self::sub(Self::zero(), x))))
+        let t = Self::min(Self::max(Self::sub(Self::zero(), x), Self::splat(-17.5)), Self::splat(17.5));
+        let (p, n) = Self::exp_reduced(t);
+        Self::recip(Self::add(Self::splat(1.0), Self::mul(p, Self::pow2i(n))))
     }
 
     /// `1 / x` for `x >= 1`, as exact as a division.
