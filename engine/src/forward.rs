@@ -15,7 +15,7 @@ use lanecast_model::NodeState;
 
 use crate::kernels::{DiffuseArgs, Epilogue, GemmArgs, GruArgs, Isa, LmulArgs, StepNodes, GRU_UNITS};
 use crate::network::{Network, PASSES};
-use crate::packed::{pack_into, packed_len, Buf, Linear};
+use crate::packed::{pack_rows_into, packed_len, Buf, Linear};
 use crate::session::{OutView, Staged};
 
 const N: usize = N_NODES;
@@ -506,7 +506,7 @@ impl Network {
             }
             return;
         };
-        pack_into(s.packed_projh.as_mut_slice(), l, d1, |li, col| projh[lrow(li) * d1 + col]);
+        pack_rows_into(s.packed_projh.as_mut_slice(), l, d1, |li| &projh[lrow(li) * d1..][..d1]);
         let w0 = s.w_hid0.as_mut_slice();
         for fs in 0..f {
             // Channel by channel over the whole row (contiguous, so vectorised): the same sums.

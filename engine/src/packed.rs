@@ -60,6 +60,20 @@ pub(crate) fn pack_into(dst: &mut [f32], k: usize, n: usize, at: impl Fn(usize, 
     }
 }
 
+/// [`pack_into`] for a B given by its rows (`row(kk)` holds the `n` floats of row `kk`): one
+/// copy per row and panel, where `pack_into` reads element by element (the per-group packing of
+/// the decoder's H~ projection was 1.7 % of the small network's samples).
+pub(crate) fn pack_rows_into<'a>(dst: &mut [f32], k: usize, n: usize, row: impl Fn(usize) -> &'a [f32]) {
+    for p in 0..n.div_ceil(NR) {
+        let (c0, w) = (p * NR, NR.min(n - p * NR));
+        let panel = &mut dst[p * k * NR..(p + 1) * k * NR];
+        for (kk, out) in panel.chunks_exact_mut(NR).enumerate() {
+            out[..w].copy_from_slice(&row(kk)[c0..c0 + w]);
+            out[w..].fill(0.0);
+        }
+    }
+}
+
 /// A linear layer `y = x W^T + b` packed for [`crate::kernels::Isa::gemm`]: B = W^T.
 #[derive(Debug, Clone)]
 pub(crate) struct Linear {
@@ -137,4 +151,22 @@ pub(crate) fn pack_gru_hidden(w_hh: &[f32], hidden: usize) -> Buf {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Both packings give the same panels, padding included, for widths below, at and past NR.
+    #[test]
+    fn packing_by_rows_equals_packing_by_elements() {
+        for (k, n) in [(1, 1), (41, 64), (7, 33), (3, 95)] {
+            let b: Vec<f32> = (0..k * n).map(|i| i as f32 * 0.5 - 3.0).collect();
+            let (mut by_elem, mut by_row) =
+                (vec![f32::NAN; packed_len(k, n)], vec![f32::NAN; packed_len(k, n)]);
+            pack_into(&mut by_elem, k, n, |kk, c| b[kk * n + c]);
+            pack_rows_into(&mut by_row, k, n, |kk| &b[kk * n..(kk + 1) * n]);
+            assert_eq!(by_elem, by_row, "{k} x {n}");
+        }
+    }
 }
