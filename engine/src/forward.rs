@@ -13,7 +13,9 @@ use lanecast_model::graph::{dynamic_adjacency, supports_into, Adj};
 use lanecast_model::roughness::history_roughness;
 use lanecast_model::NodeState;
 
-use crate::kernels::{DiffuseArgs, Epilogue, GemmArgs, GruArgs, Isa, LmulArgs, StepNodes, GRU_UNITS};
+use crate::kernels::{
+    DiffuseArgs, Epilogue, GemmArgs, GruArgs, GruPacking, Isa, LmulArgs, StepNodes, GRU_UNITS,
+};
 use crate::network::{Network, PASSES};
 use crate::packed::{pack_rows_into, packed_len, Buf, Linear};
 use crate::session::{OutView, Staged};
@@ -86,7 +88,7 @@ impl Scratch {
             packed_projh: b(packed_len(l, c.mlp_d1)),
             e: b(rows * c.mlp_d1),
             xp: b(cap * PASSES * net.gru_ih.n),
-            hh: b(cap * PASSES * net.gru_ih.n),
+            hh: b(if net.isa.gru_packing() == GruPacking::Panels { cap * PASSES * net.gru_ih.n } else { 0 }),
             hout: b(rows * net.gru_blocks * GRU_UNITS),
             d2h: b(rows * c.mlp_d2),
             raw: b(rows * 5),
