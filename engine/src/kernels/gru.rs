@@ -38,7 +38,7 @@ pub(crate) struct GruArgs {
     pub h_out: *mut f32,
 }
 
-/// How W_hh is packed for [`Isa::gru_step`].
+/// How W_hh is packed for [`super::Isa::gru_step`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum GruPacking {
     /// `blocks` blocks of `hidden * 48` floats, for the fused tile.
