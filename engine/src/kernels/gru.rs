@@ -104,16 +104,23 @@ unsafe fn gru_gates<S: Simd, const VG: usize>(
         for v in 0..VG {
             let r = S::sigmoid(S::add(S::load(xp.add(v * l)), acc[0][v]));
             let z = S::sigmoid(S::add(S::load(xp.add(GRU_UNITS + v * l)), acc[1][v]));
-            let hn = S::add(acc[2][v], S::load(g.b_hn.add(one_blk + v * l)));
-            let n = S::tanh(S::add(S::load(xp.add(2 * GRU_UNITS + v * l)), S::mul(r, hn)));
-            let hp = if g.h_prev.is_null() {
-                S::zero()
-            } else {
-                S::load(g.h_prev.add(row * g.ld_h + one_blk + v * l))
-            };
-            let h = S::add(n, S::mul(z, S::sub(hp, n)));
-            S::store(g.h_out.add(row * g.ld_h + one_blk + v * l), h);
+            let x_n = S::load(xp.add(2 * GRU_UNITS + v * l));
+            gru_output::<S>(g, row, one_blk + v * l, [r, z, x_n, acc[2][v]]);
         }
+    }
+}
+
+/// The rest of eq. 29 for one vector of units from `unit` on, of sequence `row`, given
+/// `[r, z, x_n, h_n]` (the n gate's input and hidden products): n = tanh(x_n + r (h_n + b_hn)),
+/// h = n + z (h_prev - n), stored to `h_out`.
+#[inline(always)]
+unsafe fn gru_output<S: Simd>(g: &GruArgs, row: usize, unit: usize, [r, z, x_n, h_n]: [S::V; 4]) {
+    // SAFETY: row and unit lie inside the buffers the caller described.
+    unsafe {
+        let hn = S::add(h_n, S::load(g.b_hn.add(unit)));
+        let n = S::tanh(S::add(x_n, S::mul(r, hn)));
+        let hp = if g.h_prev.is_null() { S::zero() } else { S::load(g.h_prev.add(row * g.ld_h + unit)) };
+        S::store(g.h_out.add(row * g.ld_h + unit), S::add(n, S::mul(z, S::sub(hp, n))));
     }
 }
 
@@ -149,22 +156,17 @@ pub(super) unsafe fn gru_split<S: Simd, const MR: usize, const NV: usize>(g: &Gr
         for row in 0..g.rows {
             let (hh, xp) = (g.hh.add(row * width), g.xp.add(row * g.xp_ld));
             for blk in 0..g.blocks {
-                for c in (blk * 3 * GRU_UNITS..blk * 3 * GRU_UNITS + 2 * GRU_UNITS).step_by(l) {
+                let rz = blk * 3 * GRU_UNITS;
+                for c in (rz..rz + 2 * GRU_UNITS).step_by(l) {
                     S::store(hh.add(c), S::sigmoid(S::add(S::load(xp.add(c)), S::load(hh.add(c)))));
                 }
             }
             for blk in 0..g.blocks {
                 for u in (0..GRU_UNITS).step_by(l) {
-                    let (c, unit) = (blk * 3 * GRU_UNITS + u, blk * GRU_UNITS + u);
-                    let (r, z) = (S::load(hh.add(c)), S::load(hh.add(c + GRU_UNITS)));
-                    let hn = S::add(S::load(hh.add(c + 2 * GRU_UNITS)), S::load(g.b_hn.add(unit)));
-                    let n = S::tanh(S::add(S::load(xp.add(c + 2 * GRU_UNITS)), S::mul(r, hn)));
-                    let hp = if g.h_prev.is_null() {
-                        S::zero()
-                    } else {
-                        S::load(g.h_prev.add(row * g.ld_h + unit))
-                    };
-                    S::store(g.h_out.add(row * g.ld_h + unit), S::add(n, S::mul(z, S::sub(hp, n))));
+                    let c = blk * 3 * GRU_UNITS + u;
+                    let at = |gate: usize, p: *const f32| S::load(p.add(c + gate * GRU_UNITS));
+                    let gates = [at(0, hh), at(1, hh), at(2, xp), at(2, hh)];
+                    gru_output::<S>(g, row, blk * GRU_UNITS + u, gates);
                 }
             }
         }
