@@ -107,11 +107,64 @@ unsafe fn gemm_tile<S: Simd, const R: usize, const NV: usize>(
             });
         }
         let ep = if last { g.ep } else { Epilogue::NONE };
+        if ncols == NV * l {
+            gemm_store_tile::<S, R, NV>(g, &ep, row0, col0, acc);
+        } else {
+            seq!(I in 0..15 {
+                if I < R {
+                    gemm_store::<S, NV>(g, &ep, row0 + I, col0, ncols, &acc[I]);
+                }
+            });
+        }
+    }
+}
+
+/// `$body` for every vector of an R x NV tile, `$i` and `$j` its row and vector, with literal
+/// row indices (see [`gemm_tile`]). A macro, not a closure: a closure that LLVM does not inline
+/// is compiled without the caller's target features, and its intrinsics become calls.
+macro_rules! each_vector {
+    ($r:ident, $nv:ident, |$i:ident, $j:ident| $body:expr) => {
         seq!(I in 0..15 {
-            if I < R {
-                gemm_store::<S, NV>(g, &ep, row0 + I, col0, ncols, &acc[I]);
+            if I < $r {
+                for $j in 0..$nv {
+                    let $i = I;
+                    $body;
+                }
             }
-        });
+        })
+    };
+}
+
+/// [`gemm_store`] of a whole tile of full vectors: each epilogue term is tested once per tile
+/// and the bias loaded once, not per row and vector (the same operations in the same order).
+/// Tested per row and vector, with the partial-width checks, the stores took a tenth of the
+/// GEMM's samples (small preset, batch 8, AVX2), where K is 32-64.
+#[inline(always)]
+unsafe fn gemm_store_tile<S: Simd, const R: usize, const NV: usize>(
+    g: &GemmArgs,
+    ep: &Epilogue,
+    row0: usize,
+    col0: usize,
+    mut v: [[S::V; NV]; R],
+) {
+    let l = S::LANES;
+    // SAFETY: rows row0..row0+R and columns col0..col0 + NV * LANES lie inside the buffers.
+    unsafe {
+        let at = |p: *const f32, ld: usize, i: usize, j: usize| p.add((row0 + i) * ld + col0 + j * l);
+        if !ep.bias.is_null() {
+            let b: [S::V; NV] = std::array::from_fn(|j| S::load(ep.bias.add(col0 + j * l)));
+            each_vector!(R, NV, |i, j| v[i][j] = S::add(v[i][j], b[j]));
+        }
+        if !ep.pre.is_null() {
+            each_vector!(R, NV, |i, j| v[i][j] = S::add(v[i][j], S::load(at(ep.pre, ep.pre_ld, i, j))));
+        }
+        if ep.relu {
+            each_vector!(R, NV, |i, j| v[i][j] = S::relu(v[i][j]));
+        }
+        if !ep.post.is_null() {
+            each_vector!(R, NV, |i, j| v[i][j] = S::add(v[i][j], S::load(at(ep.post, ep.post_ld, i, j))));
+        }
+        each_vector!(R, NV, |i, j| S::store(g.c.add((row0 + i) * g.ldc + col0 + j * l), v[i][j]));
     }
 }
 
