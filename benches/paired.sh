@@ -15,11 +15,7 @@
 # their batch's fastest (in a pair where one run is slower than that, the host changed speed
 # between the two).
 set -euo pipefail
-cd "$(dirname "$0")/.."
-root=$(pwd)
-ref=${LANECAST_ORT_DIR:-$root/../shared/bench-reference}
-[ -f "$ref/ort_bench.py" ] || ref=/work/shared/bench-reference
-venv=${ORT_VENV:-/tmp/ortvenv}
+source "$(dirname "$0")/ort-env.sh"
 preset=${PRESET:-small}
 batches=${BATCHES:-1 8 32 64}
 rounds=${ROUNDS:-8}
@@ -27,9 +23,7 @@ secs=${SECS:-1.5}
 
 cargo build --release -q -p lanecast-benches --example profile_forward
 bin=$root/target/release/examples/profile_forward
-if [ ! -x "$venv/bin/python" ]; then
-  python3 -m venv "$venv" && "$venv/bin/pip" install -q onnxruntime numpy
-fi
+ort_venv
 
 echo "pairs of $preset network runs (engine, then ORT), $rounds rounds, ${secs} s each, FULL=${FULL:-0}, $(date -u +%H:%M) UTC"
 for b in $batches; do

@@ -8,11 +8,7 @@
 # Environment: LANECAST_ORT_DIR (default ../shared/bench-reference beside the repo),
 # ORT_VENV (default /tmp/ortvenv), and the benches' own LANECAST_BENCH_* variables.
 set -euo pipefail
-cd "$(dirname "$0")/.."
-root=$(pwd)
-ref=${LANECAST_ORT_DIR:-$root/../shared/bench-reference}
-[ -f "$ref/ort_bench.py" ] || ref=/work/shared/bench-reference
-venv=${ORT_VENV:-/tmp/ortvenv}
+source "$(dirname "$0")/ort-env.sh"
 out=${BENCH_OUT:-$root/target/bench-run}
 mkdir -p "$out"
 crit_args=()
@@ -23,9 +19,7 @@ cargo build --release -q -p lanecastd
 cargo bench -q -p lanecast-benches --no-run 2>/dev/null
 
 echo "== ONNX Runtime reference ($ref), one thread"
-if [ ! -x "$venv/bin/python" ]; then
-  python3 -m venv "$venv" && "$venv/bin/pip" install -q onnxruntime numpy
-fi
+ort_venv
 "$venv/bin/python" "$ref/ort_bench.py" --threads 1 | tee "$out/ort.jsonl"
 
 echo "== forward (criterion, one thread)"
