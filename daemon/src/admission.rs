@@ -100,8 +100,9 @@ const PRESSURE_LEAVE: f64 = 1.0;
 /// started: a standing queue (CoDel's signal, Nichols and Jacobson 2012), half a second.
 const STANDING_WINDOWS: u32 = 5;
 
-/// Sustained overload: the groups clients offer per second times the compute cost per group,
-/// both moving averages over the same windows. A client that pipelines requests back to back
+/// Sustained overload: each window's offered groups per second times that window's compute
+/// cost per group, as a moving average (averaging the rate and the cost apart and multiplying
+/// them read 1.3 after the engine's speed changed under clients paced by their answers). A client that pipelines requests back to back
 /// offers at most what the engine computes (a load near 1), so only clients offering more than
 /// the engine can compute, for longer than a burst, make the daemon overloaded. The cost is
 /// the window's compute time over the groups computed in it, not the serving loop's estimate
@@ -125,11 +126,10 @@ pub struct Pressure {
     standing: u32,
     /// Groups computed and their compute time (ns) in the window.
     window_computed: (u64, u64),
-    /// Offered groups per second.
-    rate: f64,
-    /// Compute cost per group, ns.
+    /// Compute cost per group, ns (for windows in which nothing finished computing).
     cost: Option<f64>,
-    load: Option<f64>,
+    /// Moving average of each window's offered groups times that window's cost per group.
+    load: f64,
     overloaded: bool,
 }
 
@@ -143,9 +143,8 @@ impl Pressure {
             target,
             standing: 0,
             window_computed: (0, 0),
-            rate: 0.0,
             cost: None,
-            load: None,
+            load: 0.0,
             overloaded: false,
         }
     }
@@ -181,11 +180,18 @@ impl Pressure {
         }
         let dt = dt.as_secs_f64();
         let alpha = 1.0 - (-dt / PRESSURE_TAU_S).exp();
-        self.rate += alpha * (self.window_groups as f64 / dt - self.rate);
         let (groups, ns) = std::mem::take(&mut self.window_computed);
-        if groups > 0 {
-            let cost = ns as f64 / groups as f64;
+        let window_cost = (groups > 0).then(|| ns as f64 / groups as f64);
+        if let Some(cost) = window_cost {
             self.cost = Some(self.cost.map_or(cost, |c| c + alpha * (cost - c)));
+        }
+        // The window's own load, averaged: not the product of an averaged rate and an averaged
+        // cost, which lag together. Clients paced by their answers offer what the engine
+        // computes, whatever its speed; after a spell three times slower (preemption on a busy
+        // machine) the product read 1.3 while every window's load was 1.
+        let offered = self.window_groups as f64 / dt;
+        if let Some(cost) = window_cost.or(self.cost) {
+            self.load += alpha * (offered * cost * 1e-9 - self.load);
         }
         self.window_start = now;
         self.window_groups = 0;
@@ -195,11 +201,9 @@ impl Pressure {
             Some(_) => self.standing = 0,
             None => {}
         }
-        if let Some(cost) = self.cost {
-            let load = self.rate * cost * 1e-9;
-            self.load = Some(load);
+        if self.cost.is_some() {
             let limit = if self.overloaded { PRESSURE_LEAVE } else { PRESSURE_ENTER };
-            self.overloaded = load > limit || self.standing >= STANDING_WINDOWS;
+            self.overloaded = self.load > limit || self.standing >= STANDING_WINDOWS;
         }
         self.overloaded
     }
@@ -211,7 +215,7 @@ impl Pressure {
 
     /// The offered load of the last closed window (1 = what the engine computes), once measured.
     pub fn load(&self) -> Option<f64> {
-        self.load
+        self.cost.map(|_| self.load)
     }
 }
 
@@ -399,6 +403,22 @@ mod tests {
             assert!(!p.update(t0 + Duration::from_millis(100 * w)), "window {w}: load {:?}", p.load());
         }
         assert!(p.load().is_some_and(|l| l <= 1.0), "{:?}", p.load());
+    }
+
+    /// Clients paced by their answers while the engine is three times slower for 2 s (the
+    /// machine busy), then fast again: every window's load is 1, so this is never overload (the
+    /// product of an averaged rate and an averaged cost read 1.3 after the change of speed, and
+    /// serve.rs's four closed-loop clients got `overloaded` answers in CI).
+    #[test]
+    fn a_change_of_engine_speed_is_not_overload() {
+        let t0 = Instant::now();
+        let mut p = Pressure::new(t0, Duration::from_millis(20));
+        for w in 1..=60u64 {
+            let (groups, ns_each) = if w <= 20 { (33, 3_000_000) } else { (100, 1_000_000) };
+            p.offer(groups);
+            p.computed(groups, groups as u64 * ns_each);
+            assert!(!p.update(t0 + Duration::from_millis(100 * w)), "window {w}: load {:?}", p.load());
+        }
     }
 
     #[test]
