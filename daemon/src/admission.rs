@@ -101,10 +101,11 @@ const PRESSURE_LEAVE: f64 = 1.0;
 const STANDING_WINDOWS: u32 = 5;
 
 /// Sustained overload: each window's offered groups per second times that window's compute
-/// cost per group, as a moving average (averaging the rate and the cost apart and multiplying
-/// them read 1.3 after the engine's speed changed under clients paced by their answers). A client that pipelines requests back to back
-/// offers at most what the engine computes (a load near 1), so only clients offering more than
-/// the engine can compute, for longer than a burst, make the daemon overloaded. The cost is
+/// cost per group, as a moving average. (Averaging the rate and the cost apart and multiplying
+/// them read 1.3 after the engine's speed changed under clients paced by their answers: the
+/// two averages lag together.) A client that pipelines requests back to back offers at most
+/// what the engine computes (a load near 1), so only clients offering more than the engine can
+/// compute, for longer than a burst, make the daemon overloaded. The cost is
 /// the window's compute time over the groups computed in it, not the serving loop's estimate
 /// of the last few batches (one batch slowed by preemption or a page fault made a daemon at
 /// 60 % of its capacity count as overloaded). A window's compute time is at most its length,
@@ -185,10 +186,7 @@ impl Pressure {
         if let Some(cost) = window_cost {
             self.cost = Some(self.cost.map_or(cost, |c| c + alpha * (cost - c)));
         }
-        // The window's own load, averaged: not the product of an averaged rate and an averaged
-        // cost, which lag together. Clients paced by their answers offer what the engine
-        // computes, whatever its speed; after a spell three times slower (preemption on a busy
-        // machine) the product read 1.3 while every window's load was 1.
+        // The window's own load, then averaged (see the type's doc).
         let offered = self.window_groups as f64 / dt;
         if let Some(cost) = window_cost.or(self.cost) {
             self.load += alpha * (offered * cost * 1e-9 - self.load);
