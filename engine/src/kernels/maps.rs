@@ -66,39 +66,111 @@ pub(super) unsafe fn diffuse_generic<S: Simd>(d: &DiffuseArgs) {
     unsafe {
         for step in 0..d.steps {
             let sn = *d.nodes.add(step);
-            let (p, first) = (sn.count as usize, sn.start as usize);
-            let h = d.h.add(first * d.ld_h);
-            let sup = d.sup.add(step * d.supports * N * N);
-            let out = d.out.add(first * d.ld_out);
+            let first = sn.start as usize;
+            let at = Step {
+                sn,
+                h: d.h.add(first * d.ld_h),
+                sup: d.sup.add(step * d.supports * N * N),
+                out: d.out.add(first * d.ld_out),
+            };
             let mut c0 = 0;
-            while c0 < d.c {
-                let w = (d.c - c0).min(l);
-                let hv: [S::V; N] =
-                    std::array::from_fn(
-                        |j| if j < p { S::load_n(h.add(j * d.ld_h + c0), w) } else { S::zero() },
-                    );
-                // DIFFUSE_SUPPORTS supports at once: independent sums, where one sum of p
-                // dependent FMAs at a time waited on the FMA latency. A support index past the
-                // last repeats it (computed, not stored) so the inner loop has no branch.
-                for s0 in (0..d.supports).step_by(DIFFUSE_SUPPORTS) {
-                    let ss: [usize; DIFFUSE_SUPPORTS] = std::array::from_fn(|q| (s0 + q).min(d.supports - 1));
-                    for i in 0..p {
-                        let ni = usize::from(sn.nodes[i]);
-                        let coef: [*const f32; DIFFUSE_SUPPORTS] =
-                            std::array::from_fn(|q| sup.add((ss[q] * N + ni) * N));
-                        let mut acc = [S::zero(); DIFFUSE_SUPPORTS];
-                        for j in 0..p {
-                            let nj = usize::from(sn.nodes[j]);
-                            for q in 0..DIFFUSE_SUPPORTS {
-                                acc[q] = S::fma(S::splat(*coef[q].add(nj)), hv[j], acc[q]);
-                            }
-                        }
-                        for q in (0..DIFFUSE_SUPPORTS).filter(|q| s0 + q < d.supports) {
-                            S::store_n(out.add(i * d.ld_out + (s0 + q) * d.c + c0), acc[q], w);
-                        }
+            while c0 + l < d.c {
+                if c0 + 2 * l <= d.c {
+                    diffuse_pair::<S, true>(d, &at, c0);
+                } else {
+                    diffuse_pair::<S, false>(d, &at, c0);
+                }
+                c0 += 2 * l;
+            }
+            if c0 < d.c {
+                diffuse_one::<S>(d, &at, c0);
+            }
+        }
+    }
+}
+
+/// One graph step's nodes and the rows of its `h` and `out`.
+struct Step {
+    sn: StepNodes,
+    h: *const f32,
+    sup: *const f32,
+    out: *mut f32,
+}
+
+/// The supports' rows of output node `i` (a support index past the last repeats it: computed,
+/// not stored, so the inner loops have no branch).
+#[inline(always)]
+unsafe fn support_rows(d: &DiffuseArgs, at: &Step, s0: usize, i: usize) -> [*const f32; DIFFUSE_SUPPORTS] {
+    let ni = usize::from(at.sn.nodes[i]);
+    // SAFETY: `sup` holds `supports` N x N matrices.
+    std::array::from_fn(|q| unsafe { at.sup.add((((s0 + q).min(d.supports - 1)) * N + ni) * N) })
+}
+
+#[inline(always)]
+unsafe fn store_supports<S: Simd>(
+    d: &DiffuseArgs,
+    dst: *mut f32,
+    s0: usize,
+    acc: &[S::V; DIFFUSE_SUPPORTS],
+    w: usize,
+) {
+    for q in (0..DIFFUSE_SUPPORTS).filter(|q| s0 + q < d.supports) {
+        // SAFETY: `dst` is an output row at column c0; `supports * c <= ld_out`.
+        unsafe { S::store_n(dst.add((s0 + q) * d.c), acc[q], w) };
+    }
+}
+
+/// Columns `c0..c0 + 2 LANES` (the second vector full when `FULL`): 2 x DIFFUSE_SUPPORTS
+/// independent sums per node, enough to keep both FMA pipes busy (DIFFUSE_SUPPORTS alone waited
+/// on the FMA latency); each coefficient is loaded once for both vectors.
+#[inline(always)]
+unsafe fn diffuse_pair<S: Simd, const FULL: bool>(d: &DiffuseArgs, at: &Step, c0: usize) {
+    let l = S::LANES;
+    let (p, w1) = (at.sn.count as usize, if FULL { l } else { d.c - c0 - l });
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        for s0 in (0..d.supports).step_by(DIFFUSE_SUPPORTS) {
+            for i in 0..p {
+                let coef = support_rows(d, at, s0, i);
+                let mut acc = [[S::zero(); DIFFUSE_SUPPORTS]; 2];
+                for j in 0..p {
+                    let nj = usize::from(at.sn.nodes[j]);
+                    let hj = at.h.add(j * d.ld_h + c0);
+                    let (h0, h1) =
+                        (S::load(hj), if FULL { S::load(hj.add(l)) } else { S::load_partial(hj.add(l), w1) });
+                    for q in 0..DIFFUSE_SUPPORTS {
+                        let cq = S::splat(*coef[q].add(nj));
+                        acc[0][q] = S::fma(cq, h0, acc[0][q]);
+                        acc[1][q] = S::fma(cq, h1, acc[1][q]);
                     }
                 }
-                c0 += l;
+                let dst = at.out.add(i * d.ld_out + c0);
+                store_supports::<S>(d, dst, s0, &acc[0], l);
+                store_supports::<S>(d, dst.add(l), s0, &acc[1], w1);
+            }
+        }
+    }
+}
+
+/// Columns `c0..` up to one vector: the nodes' vectors held in registers.
+#[inline(always)]
+unsafe fn diffuse_one<S: Simd>(d: &DiffuseArgs, at: &Step, c0: usize) {
+    let (p, w) = (at.sn.count as usize, (d.c - c0).min(S::LANES));
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        let hv: [S::V; N] =
+            std::array::from_fn(|j| if j < p { S::load_n(at.h.add(j * d.ld_h + c0), w) } else { S::zero() });
+        for s0 in (0..d.supports).step_by(DIFFUSE_SUPPORTS) {
+            for i in 0..p {
+                let coef = support_rows(d, at, s0, i);
+                let mut acc = [S::zero(); DIFFUSE_SUPPORTS];
+                for j in 0..p {
+                    let nj = usize::from(at.sn.nodes[j]);
+                    for q in 0..DIFFUSE_SUPPORTS {
+                        acc[q] = S::fma(S::splat(*coef[q].add(nj)), hv[j], acc[q]);
+                    }
+                }
+                store_supports::<S>(d, at.out.add(i * d.ld_out + c0), s0, &acc, w);
             }
         }
     }
@@ -190,6 +262,98 @@ pub(super) unsafe fn softmax_rows_generic<S: Simd>(x: *mut f32, rows: usize, wid
                 let w = (width - c).min(l);
                 S::store_n(p.add(c), S::div(S::load_n(p.add(c), w), sv), w);
                 c += l;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernels::Isa;
+
+    const SUPPORTS: usize = 5;
+
+    /// Steps with every node present, and with absent nodes at either end.
+    fn steps() -> Vec<StepNodes> {
+        let mut start = 0;
+        let present: [&[u8]; 3] = [&[0, 1, 2, 3, 4, 5, 6, 7, 8], &[0, 3, 8], &[2, 5, 6, 7]];
+        present
+            .iter()
+            .map(|p| {
+                let mut nodes = [0u8; N];
+                nodes[..p.len()].copy_from_slice(p);
+                let sn = StepNodes { start, count: p.len() as u32, nodes };
+                start += p.len() as u32;
+                sn
+            })
+            .collect()
+    }
+
+    /// The definition at (step, output node, support, channel): FMAs over the present
+    /// neighbours, ascending (products rounded apart where `fused` is false, as the portable
+    /// kernel does on targets without FMA, simd.rs).
+    fn definition(
+        d: &DiffuseArgs,
+        sup: &[f32],
+        h: &[f32],
+        fused: bool,
+        (step, i, s, ch): (usize, usize, usize, usize),
+    ) -> f32 {
+        let sn = steps()[step];
+        let coef = &sup[((step * d.supports + s) * N + usize::from(sn.nodes[i])) * N..][..N];
+        (0..sn.count as usize).fold(0.0f32, |acc, j| {
+            let (a, b) = (coef[usize::from(sn.nodes[j])], h[(sn.start as usize + j) * d.ld_h + ch]);
+            if fused {
+                a.mul_add(b, acc)
+            } else {
+                a * b + acc
+            }
+        })
+    }
+
+    /// The diffusion against its definition, bit for bit, for widths of one vector, of pairs,
+    /// and with partial vectors, on every instruction set.
+    #[test]
+    fn diffuse_matches_the_definition() {
+        let steps = steps();
+        let rows: usize = steps.iter().map(|s| s.count as usize).sum();
+        let sup: Vec<f32> =
+            (0..steps.len() * SUPPORTS * N * N).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
+        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
+            let fused = isa != Isa::Portable || cfg!(any(target_feature = "fma", target_arch = "aarch64"));
+            for c in [3, 8, 12, 16, 32, 40, 70] {
+                let (ld_h, ld_out) = (c + 1, SUPPORTS * c + 3);
+                let h: Vec<f32> =
+                    (0..rows * ld_h).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
+                let mut out = vec![f32::NAN; rows * ld_out];
+                let (sup_ptr, nodes, out_ptr) = (sup.as_ptr(), steps.as_ptr(), out.as_mut_ptr());
+                let d = DiffuseArgs {
+                    steps: steps.len(),
+                    supports: SUPPORTS,
+                    sup: sup_ptr,
+                    nodes,
+                    h: h.as_ptr(),
+                    ld_h,
+                    c,
+                    out: out_ptr,
+                    ld_out,
+                };
+                // SAFETY: buffers of exactly the described shapes.
+                unsafe { isa.diffuse(&d) };
+                for (step, sn) in steps.iter().enumerate() {
+                    for i in 0..sn.count as usize {
+                        for (s, ch) in (0..SUPPORTS).flat_map(|s| (0..c).map(move |ch| (s, ch))) {
+                            let got = out[(sn.start as usize + i) * ld_out + s * c + ch];
+                            let want = definition(&d, &sup, &h, fused, (step, i, s, ch));
+                            assert_eq!(
+                                got.to_bits(),
+                                want.to_bits(),
+                                "{isa} c={c} step {step} row {i} support {s} ch {ch}"
+                            );
+                        }
+                    }
+                }
             }
         }
     }
