@@ -178,57 +178,90 @@ unsafe fn diffuse_one<S: Simd>(d: &DiffuseArgs, at: &Step, c0: usize) {
 
 #[inline(always)]
 pub(super) unsafe fn lmul_generic<S: Simd>(a: &LmulArgs) {
+    let l = S::LANES;
+    let full = a.width / l;
     // SAFETY: forwarded from the caller.
     unsafe {
-        let mut i = 0;
-        while i + 2 <= a.m {
-            lmul_rows::<S, 2>(a, i);
-            i += 2;
+        let mut v0 = 0;
+        while v0 + 4 <= full {
+            lmul_columns::<S, 4>(a, v0 * l, l);
+            v0 += 4;
         }
-        if i < a.m {
-            lmul_rows::<S, 1>(a, i);
+        for v in v0..full {
+            lmul_columns::<S, 1>(a, v * l, l);
+        }
+        if !a.width.is_multiple_of(l) {
+            lmul_columns::<S, 1>(a, full * l, a.width % l);
         }
     }
 }
 
-/// Output rows `i0..i0 + R`, 4 vectors of columns at a time: R x 4 independent sums (one row's
-/// 4 waited on the FMA latency), each loaded X vector used R times.
+/// Every output row, `V` vectors of columns from `c0` on (the last `w` lanes wide, `w < LANES`
+/// only when `V` is 1): two rows at a time.
 #[inline(always)]
-unsafe fn lmul_rows<S: Simd, const R: usize>(a: &LmulArgs, i0: usize) {
-    const V: usize = 4;
+unsafe fn lmul_columns<S: Simd, const V: usize>(a: &LmulArgs, c0: usize, w: usize) {
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        let mut i = 0;
+        while i + 2 <= a.m {
+            lmul_tile::<S, 2, V>(a, i, c0, w);
+            i += 2;
+        }
+        if i < a.m {
+            lmul_tile::<S, 1, V>(a, i, c0, w);
+        }
+    }
+}
+
+/// One k of a tile: X's row `x` times column k of the tile's rows of W. A function, not a
+/// closure: a closure would not inherit the caller's target features.
+#[inline(always)]
+unsafe fn lmul_step<S: Simd, const R: usize, const V: usize>(
+    acc: &mut [[S::V; V]; R],
+    wr: &[*const f32; R],
+    k: usize,
+    x: *const f32,
+    w: usize,
+) {
     let l = S::LANES;
     // SAFETY: forwarded from the caller.
     unsafe {
-        let row = |k: usize| if k < a.k1 { a.x1.add(k * a.ld_x) } else { a.x2.add((k - a.k1) * a.ld_x) };
-        let b: [S::V; R] = std::array::from_fn(|r| S::splat(*a.bias.add(i0 + r)));
-        let w: [*const f32; R] = std::array::from_fn(|r| a.w.add((i0 + r) * a.k));
-        let mut c0 = 0;
-        while c0 < a.width {
-            let widths: [usize; V] = std::array::from_fn(|v| (a.width.saturating_sub(c0 + v * l)).min(l));
-            let mut acc: [[S::V; V]; R] = std::array::from_fn(|r| [b[r]; V]);
-            for k in 0..a.k {
-                let x = row(k).add(c0);
-                let xv: [S::V; V] = std::array::from_fn(|v| {
-                    if widths[v] > 0 {
-                        S::load_n(x.add(v * l), widths[v])
-                    } else {
-                        S::zero()
-                    }
-                });
-                for r in 0..R {
-                    let wk = S::splat(*w[r].add(k));
-                    for v in 0..V {
-                        acc[r][v] = S::fma(wk, xv[v], acc[r][v]);
-                    }
+        let xv: [S::V; V] =
+            std::array::from_fn(|v| if V > 1 { S::load(x.add(v * l)) } else { S::load_n(x, w) });
+        for r in 0..R {
+            let wk = S::splat(*wr[r].add(k));
+            for v in 0..V {
+                acc[r][v] = S::fma(wk, xv[v], acc[r][v]);
+            }
+        }
+    }
+}
+
+/// Output rows `i0..i0 + R` x `V` vectors: R x V independent sums (one row's 4 waited on the
+/// FMA latency), each loaded X vector used R times. The rows of X come from two blocks, so K
+/// runs as two loops: no per-k select, no per-k width test (they were most of the samples).
+#[inline(always)]
+unsafe fn lmul_tile<S: Simd, const R: usize, const V: usize>(a: &LmulArgs, i0: usize, c0: usize, w: usize) {
+    let l = S::LANES;
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        let wr: [*const f32; R] = std::array::from_fn(|r| a.w.add((i0 + r) * a.k));
+        let mut acc: [[S::V; V]; R] = std::array::from_fn(|r| [S::splat(*a.bias.add(i0 + r)); V]);
+        for k in 0..a.k1.min(a.k) {
+            lmul_step::<S, R, V>(&mut acc, &wr, k, a.x1.add(k * a.ld_x + c0), w);
+        }
+        for k in a.k1..a.k {
+            lmul_step::<S, R, V>(&mut acc, &wr, k, a.x2.add((k - a.k1) * a.ld_x + c0), w);
+        }
+        for r in 0..R {
+            let out = a.out.add((i0 + r) * a.ld_out + c0);
+            for v in 0..V {
+                if V > 1 {
+                    S::store(out.add(v * l), acc[r][v]);
+                } else {
+                    S::store_n(out, acc[r][v], w);
                 }
             }
-            for r in 0..R {
-                let out = a.out.add((i0 + r) * a.ld_out);
-                for v in (0..V).filter(|&v| widths[v] > 0) {
-                    S::store_n(out.add(c0 + v * l), acc[r][v], widths[v]);
-                }
-            }
-            c0 += V * l;
         }
     }
 }
@@ -353,6 +386,57 @@ mod tests {
                             );
                         }
                     }
+                }
+            }
+        }
+    }
+
+    /// The time map against its definition, bit for bit (the bias, then FMAs over k
+    /// ascending), with X's rows split across its two blocks at every place (none in the second,
+    /// none in the first) and widths of whole tiles, single vectors and partial ones.
+    #[test]
+    fn lmul_matches_the_definition() {
+        let (m, k, ld_x) = (7, 11, 80);
+        let w: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
+        let bias: Vec<f32> = (0..m).map(|i| i as f32 * 0.1 - 0.3).collect();
+        let x: Vec<f32> = (0..2 * k * ld_x).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
+        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
+            let fused = isa != Isa::Portable || cfg!(any(target_feature = "fma", target_arch = "aarch64"));
+            for (k1, width) in [(4, 64), (0, 70), (11, 13), (5, 8), (3, 3), (6, 40)] {
+                let x2 = k * ld_x;
+                let ld_out = width + 5;
+                let mut out = vec![f32::NAN; m * ld_out];
+                let (w_ptr, b_ptr, x_ptr, out_ptr) =
+                    (w.as_ptr(), bias.as_ptr(), x.as_ptr(), out.as_mut_ptr());
+                // SAFETY: x2 points k rows into x, which holds 2k rows of ld_x >= width.
+                let x2_ptr = unsafe { x_ptr.add(x2) };
+                let a = LmulArgs {
+                    m,
+                    k,
+                    w: w_ptr,
+                    bias: b_ptr,
+                    x1: x_ptr,
+                    k1,
+                    x2: x2_ptr,
+                    ld_x,
+                    width,
+                    out: out_ptr,
+                    ld_out,
+                };
+                // SAFETY: buffers of exactly the described shapes.
+                unsafe { isa.lmul(&a) };
+                for (i, c) in (0..m).flat_map(|i| (0..width).map(move |c| (i, c))) {
+                    let row = |kk: usize| if kk < k1 { kk * ld_x } else { x2 + (kk - k1) * ld_x };
+                    let want = (0..k).fold(bias[i], |acc, kk| {
+                        let (p, q) = (w[i * k + kk], x[row(kk) + c]);
+                        if fused {
+                            p.mul_add(q, acc)
+                        } else {
+                            p * q + acc
+                        }
+                    });
+                    let got = out[i * ld_out + c];
+                    assert_eq!(got.to_bits(), want.to_bits(), "{isa} k1={k1} width={width} [{i},{c}]");
                 }
             }
         }
