@@ -307,6 +307,12 @@ mod tests {
 
     const SUPPORTS: usize = 5;
 
+    /// Whether the kernels' FMAs round once: the portable kernel rounds the product apart where
+    /// the target has no FMA (simd.rs).
+    fn rounds_once(isa: Isa) -> bool {
+        isa != Isa::Portable || cfg!(any(target_feature = "fma", target_arch = "aarch64"))
+    }
+
     /// Steps with every node present, and with absent nodes at either end.
     fn steps() -> Vec<StepNodes> {
         let mut start = 0;
@@ -324,8 +330,7 @@ mod tests {
     }
 
     /// The definition at (step, output node, support, channel): FMAs over the present
-    /// neighbours, ascending (products rounded apart where `fused` is false, as the portable
-    /// kernel does on targets without FMA, simd.rs).
+    /// neighbours, ascending (products rounded apart where `fused` is false).
     fn definition(
         d: &DiffuseArgs,
         sup: &[f32],
@@ -354,7 +359,7 @@ mod tests {
         let sup: Vec<f32> =
             (0..steps.len() * SUPPORTS * N * N).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
         for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
-            let fused = isa != Isa::Portable || cfg!(any(target_feature = "fma", target_arch = "aarch64"));
+            let fused = rounds_once(isa);
             for c in [3, 8, 12, 16, 32, 40, 70] {
                 let (ld_h, ld_out) = (c + 1, SUPPORTS * c + 3);
                 let h: Vec<f32> =
@@ -401,7 +406,7 @@ mod tests {
         let bias: Vec<f32> = (0..m).map(|i| i as f32 * 0.1 - 0.3).collect();
         let x: Vec<f32> = (0..2 * k * ld_x).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
         for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
-            let fused = isa != Isa::Portable || cfg!(any(target_feature = "fma", target_arch = "aarch64"));
+            let fused = rounds_once(isa);
             for (k1, width) in [(4, 64), (0, 70), (11, 13), (5, 8), (3, 3), (6, 40)] {
                 let x2 = k * ld_x;
                 let ld_out = width + 5;
