@@ -211,7 +211,8 @@ impl Pressure {
         self.overloaded
     }
 
-    /// The offered load of the last closed window (1 = what the engine computes), once measured.
+    /// The offered load, averaged over the last windows (1 = what the engine computes), once a
+    /// cost per group is measured.
     pub fn load(&self) -> Option<f64> {
         self.cost.map(|_| self.load)
     }
