@@ -210,7 +210,7 @@ impl Simd for Portable {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use x86::{Avx2, Avx512};
+pub(crate) use x86::{Avx2, Avx512, Avx512Emulated};
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
@@ -286,20 +286,103 @@ mod x86 {
                 _mm512_castsi512_ps(_mm512_slli_epi32::<23>(i))
             }
         }
-        /// `vrcp14ps` (relative error below 2^-14) and one Newton step (2^-28 and the step's
-        /// rounding) instead of `vdivps`, which issues far less often than an FMA.
-        #[inline(always)]
-        unsafe fn recip(x: __m512) -> __m512 {
-            unsafe {
-                let y = _mm512_rcp14_ps(x);
-                let e = _mm512_fnmadd_ps(x, y, _mm512_set1_ps(1.0));
-                _mm512_fmadd_ps(y, e, y)
-            }
-        }
         /// One `vscalefps`: exact for the normal products `exp` makes, as the two halves are.
         #[inline(always)]
         unsafe fn scale_pow2(p: __m512, n: __m512) -> __m512 {
             unsafe { _mm512_scalef_ps(p, n) }
+        }
+    }
+
+    /// AVX-512's arithmetic on pairs of AVX2 vectors, for [`crate::Isa::Avx512Emulated`]: 16
+    /// lanes, and every operation [`Avx512`] uses rounds the same (IEEE add, mul, div, fused
+    /// multiply-add; exact min, max, round and powers of two), so the kernels compute the same
+    /// bits as on AVX-512. Only used inside `avx2,fma` code.
+    #[derive(Debug, Clone, Copy)]
+    pub(crate) struct Avx512Emulated;
+
+    /// `$op` of [`Avx2`] on each half.
+    macro_rules! halves {
+        ($op:ident($($v:ident),*)) => {
+            [Avx2::$op($($v[0]),*), Avx2::$op($($v[1]),*)]
+        };
+    }
+
+    // SAFETY (every method below): the caller guarantees AVX2 + FMA and valid pointers.
+    impl Simd for Avx512Emulated {
+        type V = [__m256; 2];
+        const LANES: usize = 16;
+
+        #[inline(always)]
+        unsafe fn splat(x: f32) -> Self::V {
+            unsafe { [Avx2::splat(x); 2] }
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> Self::V {
+            unsafe { [Avx2::load(p), Avx2::load(p.add(8))] }
+        }
+        #[inline(always)]
+        unsafe fn store(p: *mut f32, v: Self::V) {
+            unsafe {
+                Avx2::store(p, v[0]);
+                Avx2::store(p.add(8), v[1]);
+            }
+        }
+        #[inline(always)]
+        unsafe fn load_partial(p: *const f32, n: usize) -> Self::V {
+            unsafe {
+                if n < 8 {
+                    [Avx2::load_partial(p, n), Avx2::zero()]
+                } else {
+                    [Avx2::load(p), Avx2::load_partial(p.add(8), n - 8)]
+                }
+            }
+        }
+        #[inline(always)]
+        unsafe fn store_partial(p: *mut f32, v: Self::V, n: usize) {
+            unsafe {
+                if n < 8 {
+                    Avx2::store_partial(p, v[0], n);
+                } else {
+                    Avx2::store(p, v[0]);
+                    Avx2::store_partial(p.add(8), v[1], n - 8);
+                }
+            }
+        }
+        #[inline(always)]
+        unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+            unsafe { halves!(fma(a, b, c)) }
+        }
+        #[inline(always)]
+        unsafe fn add(a: Self::V, b: Self::V) -> Self::V {
+            unsafe { halves!(add(a, b)) }
+        }
+        #[inline(always)]
+        unsafe fn sub(a: Self::V, b: Self::V) -> Self::V {
+            unsafe { halves!(sub(a, b)) }
+        }
+        #[inline(always)]
+        unsafe fn mul(a: Self::V, b: Self::V) -> Self::V {
+            unsafe { halves!(mul(a, b)) }
+        }
+        #[inline(always)]
+        unsafe fn div(a: Self::V, b: Self::V) -> Self::V {
+            unsafe { halves!(div(a, b)) }
+        }
+        #[inline(always)]
+        unsafe fn max(a: Self::V, b: Self::V) -> Self::V {
+            unsafe { halves!(max(a, b)) }
+        }
+        #[inline(always)]
+        unsafe fn min(a: Self::V, b: Self::V) -> Self::V {
+            unsafe { halves!(min(a, b)) }
+        }
+        #[inline(always)]
+        unsafe fn round(a: Self::V) -> Self::V {
+            unsafe { halves!(round(a)) }
+        }
+        #[inline(always)]
+        unsafe fn pow2i(n: Self::V) -> Self::V {
+            unsafe { halves!(pow2i(n)) }
         }
     }
 
@@ -445,9 +528,15 @@ mod tests {
         unsafe { worst_exp_sigmoid::<Avx2>() }
     }
 
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn worst_avx512_emulated() -> (f64, f64) {
+        unsafe { worst_exp_sigmoid::<Avx512Emulated>() }
+    }
+
     /// Every instruction set's exp is within 2 f32 ulps (2.4e-7 relative) of the true value on
-    /// the whole clamped range, the ends included (where 2^n needs n = 128); its sigmoid (a
-    /// reciprocal estimate and a Newton step on AVX-512) within 2 ulps of 1 absolute.
+    /// the whole clamped range, the ends included (where 2^n needs n = 128); its sigmoid within 2
+    /// ulps of 1 absolute.
     #[test]
     fn exp_and_sigmoid_are_within_two_ulps_everywhere() {
         let tol = 2.0 * f64::from(f32::EPSILON);
@@ -466,6 +555,8 @@ mod tests {
             if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
                 // SAFETY: the features are present.
                 check("avx2", unsafe { worst_avx2() });
+                // SAFETY: as above.
+                check("avx512 (emulated)", unsafe { worst_avx512_emulated() });
             }
         }
     }

@@ -12,7 +12,7 @@ const TOL: f32 = 1e-5;
 const TOL_NO_FMA: f32 = 2e-5;
 
 fn isas() -> Vec<Isa> {
-    [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()).collect()
+    Isa::ALL.into_iter().filter(|i| i.is_supported()).collect()
 }
 
 /// Runs `groups` through candle and through the engine with `isa`, `threads` and `chunk`, and
@@ -90,7 +90,13 @@ fn paper_preset_matches_candle() -> TestResult {
     let cfg = GimtpConfig::paper();
     let groups = parity_groups(&cfg, 40);
     let model = seeded(&cfg, 5, &groups)?;
-    check(&model, &groups, Isa::detect(), 1, None, true)?;
+    // The detected kernels, and AVX-512's (emulated, where the CPU lacks it: its paper-size
+    // tiles take K in several blocks and the GRU in eight weight blocks).
+    for isa in [Isa::detect(), Isa::Avx512Emulated] {
+        if isa.is_supported() && !(isa == Isa::Avx512Emulated && Isa::detect() == Isa::Avx512) {
+            check(&model, &groups, isa, 1, None, true)?;
+        }
+    }
     Ok(())
 }
 

@@ -278,8 +278,6 @@ mod tests {
             .unwrap_or(0)
     }
 
-    const ISAS: [Isa; 3] = [Isa::Avx512, Isa::Avx2, Isa::Portable];
-
     /// Runs the kernel on deterministic inputs with every epilogue term and checks each element
     /// against a plain triple loop over the rows of K in `runs` (None: all of K).
     fn check_gemm(isa: Isa, (m, k, n): (usize, usize, usize), runs: Option<&[[usize; 2]]>) {
@@ -315,7 +313,7 @@ mod tests {
     /// K past one KC block).
     #[test]
     fn gemm_matches_the_definition() {
-        for isa in ISAS.into_iter().filter(|i| i.is_supported()) {
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_supported()) {
             for shape in [(1, 1, 1), (13, 7, 5), (31, 300, 3), (29, 300, 70), (40, 513, 33)] {
                 check_gemm(isa, shape, None);
             }
@@ -326,7 +324,7 @@ mod tests {
     /// kernel that ignored the runs would fail), with a run split at KC and an empty run list.
     #[test]
     fn k_runs_sum_over_their_rows_only() {
-        for isa in ISAS.into_iter().filter(|i| i.is_supported()) {
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_supported()) {
             check_gemm(isa, (17, 600, 40), Some(&[[0, 32], [96, 300], [500, 64]]));
             check_gemm(isa, (17, 600, 40), Some(&[]));
         }

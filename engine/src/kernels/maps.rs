@@ -358,7 +358,7 @@ mod tests {
         let rows: usize = steps.iter().map(|s| s.count as usize).sum();
         let sup: Vec<f32> =
             (0..steps.len() * SUPPORTS * N * N).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
-        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_supported()) {
             let fused = rounds_once(isa);
             for c in [3, 8, 12, 16, 32, 40, 70] {
                 let (ld_h, ld_out) = (c + 1, SUPPORTS * c + 3);
@@ -405,7 +405,7 @@ mod tests {
         let w: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
         let bias: Vec<f32> = (0..m).map(|i| i as f32 * 0.1 - 0.3).collect();
         let x: Vec<f32> = (0..2 * k * ld_x).map(|i| ((i * 104_729) % 97) as f32 / 48.0 - 1.0).collect();
-        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable].into_iter().filter(|i| i.is_supported()) {
+        for isa in Isa::ALL.into_iter().filter(|i| i.is_supported()) {
             let fused = rounds_once(isa);
             for (k1, width) in [(4, 64), (0, 70), (11, 13), (5, 8), (3, 3), (6, 40)] {
                 let x2 = k * ld_x;

@@ -52,6 +52,10 @@ pub enum Isa {
     Avx2,
     /// Plain Rust, vectorised by the compiler for the build target.
     Portable,
+    /// The AVX-512 kernels (16 lanes, their tile shapes and GRU packing) on pairs of AVX2
+    /// vectors, computing the same bits: for testing the AVX-512 path on a CPU without it.
+    /// Slower than [`Isa::Avx2`] (its tiles spill); never detected.
+    Avx512Emulated,
 }
 
 impl std::fmt::Display for Isa {
@@ -60,11 +64,15 @@ impl std::fmt::Display for Isa {
             Self::Avx512 => "avx512",
             Self::Avx2 => "avx2+fma",
             Self::Portable => "portable",
+            Self::Avx512Emulated => "avx512 (emulated)",
         })
     }
 }
 
 impl Isa {
+    /// Every instruction set, the emulation included (tests run each one the CPU supports).
+    pub const ALL: [Self; 4] = [Self::Avx512, Self::Avx2, Self::Portable, Self::Avx512Emulated];
+
     /// The best instruction set this CPU has.
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
@@ -86,7 +94,7 @@ impl Isa {
             #[cfg(target_arch = "x86_64")]
             Self::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
             #[cfg(target_arch = "x86_64")]
-            Self::Avx2 => {
+            Self::Avx2 | Self::Avx512Emulated => {
                 std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
             }
             #[cfg(not(target_arch = "x86_64"))]
@@ -141,17 +149,27 @@ macro_rules! entry_points {
     };
 }
 
+/// AVX-512's tile shapes, for the hardware and its emulation alike.
+macro_rules! avx512_entry_points {
+    ($(#[$attr:meta])* $name:ident, $s:ty) => {
+        entry_points!(
+            $(#[$attr])* $name, $s, mr = 12, nv = 2, narrow_mr = 14, gru_mr = 8, vg = 1,
+            gru = GruPacking::Blocks
+        );
+    };
+}
+
 #[cfg(target_arch = "x86_64")]
-entry_points!(
+avx512_entry_points!(
     #[target_feature(enable = "avx512f")]
     avx512,
-    crate::simd::Avx512,
-    mr = 12,
-    nv = 2,
-    narrow_mr = 14,
-    gru_mr = 8,
-    vg = 1,
-    gru = GruPacking::Blocks
+    crate::simd::Avx512
+);
+#[cfg(target_arch = "x86_64")]
+avx512_entry_points!(
+    #[target_feature(enable = "avx2,fma")]
+    avx512_emulated,
+    crate::simd::Avx512Emulated
 );
 #[cfg(target_arch = "x86_64")]
 entry_points!(
@@ -186,6 +204,8 @@ macro_rules! dispatch {
                 Isa::Avx512 => avx512::$f($($arg),*),
                 #[cfg(target_arch = "x86_64")]
                 Isa::Avx2 => avx2::$f($($arg),*),
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx512Emulated => avx512_emulated::$f($($arg),*),
                 _ => portable::$f($($arg),*),
             }
         }
