@@ -307,6 +307,18 @@ mod x86 {
         };
     }
 
+    /// The methods `$op(V, ...) -> V` that apply [`Avx2`]'s to each half.
+    macro_rules! on_halves {
+        ($($op:ident($($v:ident),*)),*) => {
+            $(
+                #[inline(always)]
+                unsafe fn $op($($v: Self::V),*) -> Self::V {
+                    unsafe { halves!($op($($v),*)) }
+                }
+            )*
+        };
+    }
+
     // SAFETY (every method below): the caller guarantees AVX2 + FMA and valid pointers.
     impl Simd for Avx512Emulated {
         type V = [__m256; 2];
@@ -348,42 +360,17 @@ mod x86 {
                 }
             }
         }
-        #[inline(always)]
-        unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
-            unsafe { halves!(fma(a, b, c)) }
-        }
-        #[inline(always)]
-        unsafe fn add(a: Self::V, b: Self::V) -> Self::V {
-            unsafe { halves!(add(a, b)) }
-        }
-        #[inline(always)]
-        unsafe fn sub(a: Self::V, b: Self::V) -> Self::V {
-            unsafe { halves!(sub(a, b)) }
-        }
-        #[inline(always)]
-        unsafe fn mul(a: Self::V, b: Self::V) -> Self::V {
-            unsafe { halves!(mul(a, b)) }
-        }
-        #[inline(always)]
-        unsafe fn div(a: Self::V, b: Self::V) -> Self::V {
-            unsafe { halves!(div(a, b)) }
-        }
-        #[inline(always)]
-        unsafe fn max(a: Self::V, b: Self::V) -> Self::V {
-            unsafe { halves!(max(a, b)) }
-        }
-        #[inline(always)]
-        unsafe fn min(a: Self::V, b: Self::V) -> Self::V {
-            unsafe { halves!(min(a, b)) }
-        }
-        #[inline(always)]
-        unsafe fn round(a: Self::V) -> Self::V {
-            unsafe { halves!(round(a)) }
-        }
-        #[inline(always)]
-        unsafe fn pow2i(n: Self::V) -> Self::V {
-            unsafe { halves!(pow2i(n)) }
-        }
+        on_halves!(
+            fma(a, b, c),
+            add(a, b),
+            sub(a, b),
+            mul(a, b),
+            div(a, b),
+            max(a, b),
+            min(a, b),
+            round(a),
+            pow2i(a)
+        );
     }
 
     /// AVX2 + FMA (8 lanes). Only used inside `#[target_feature(enable = "avx2,fma")]` code.
