@@ -3,6 +3,7 @@
     python ceiling.py FILE.csv [FILE.csv ...]      (NGSIM layout, as convert.py writes; numpy)
     python ceiling.py DIR/NN_tracks.csv ...        (highD layout: lanecast simulate, highd.py)
     python ceiling.py --fit A[,B...] FILE ...      (fitted on all of A, B..., scored on FILE)
+    python ceiling.py --leader A[,B...] FILE ...   (which part of a corpus's fit fails on FILE)
 
 Per file: samples every 1 s with 3 s of history and 5 s of future, velocities from 0.5 s
 backward differences of the positions (as a tracker would have them); a ridge regression of
@@ -142,8 +143,71 @@ def fit_on(paths):
     return [fit(X, Y, CV, keep) for _, keep in VARIANTS]
 
 
+RELATIVE = ["one", "dv1", "dv2", "dv3", "vy", "dy1"] + LEADER + ["truck"]
+GROUPS = {"speed history": ["dv1", "dv2", "dv3"], "lateral": ["vy", "dy1"], "leader": LEADER,
+          "constant, truck": ["one", "truck"]}
+DVL_EDGES = [-6, -3, -1.5, -0.5, 0.5, 1.5, 3, 6]
+
+
+def raw_weights(X, Y, CV):
+    """Ridge weights on the unscaled RELATIVE features (no speed level, no lane: they transfer)."""
+    Z = X[:, [FEATURES.index(f) for f in RELATIVE]]
+    sd = Z.std(0) + 1e-9
+    sd[0] = 1.0
+    R = (Y - CV).reshape(len(Y), -1)
+    return np.linalg.solve((Z / sd).T @ (Z / sd) + np.eye(len(sd)), (Z / sd).T @ R) / sd[:, None]
+
+
+def ratio(W, X, Y, CV):
+    pred = (X[:, [FEATURES.index(f) for f in RELATIVE]] @ W).reshape(-1, len(HORIZONS), 2)
+    return rmse(Y - CV - pred)[-1] / rmse(Y - CV)[-1]
+
+
+def label(path):
+    """The scenario and layout of a path (`NAME/highd/01_tracks.csv` -> `NAME/highd`)."""
+    parts = path.rstrip("/").split("/")
+    return "/".join(parts[-3:-1] if parts[-1].endswith("_tracks.csv") else parts[-2:])
+
+
+def leader_report(corpus, paths):
+    """Ratio at 5 s of the corpus's ridge on each file, of the file's own (even ids, scored on
+    odd), and of the corpus's with one group of weights taken from the file's own; then the mean
+    5 s residual along the road by gap and leader speed difference, corpus and files."""
+    parts = [load(p) for p in corpus]
+    Xc, Yc, CVc = (np.concatenate([q[i] for q in parts]) for i in range(3))
+    Wc = raw_weights(Xc, Yc, CVc)
+    print(f"{'file':40s} corpus  own  " + "  ".join(f"own {g}" for g in GROUPS))
+    files = {}
+    for p in paths:
+        X, Y, CV, ids = files[p] = load(p)
+        even = ids % 2 == 0
+        Wf = raw_weights(X[even], Y[even], CV[even])
+        row = [ratio(Wc, X[~even], Y[~even], CV[~even]), ratio(Wf, X[~even], Y[~even], CV[~even])]
+        for feats in GROUPS.values():
+            W = Wc.copy()
+            for f in feats:
+                W[RELATIVE.index(f)] = Wf[RELATIVE.index(f)]
+            row.append(ratio(W, X[~even], Y[~even], CV[~even]))
+        print(f"{label(p):40s} " + "  ".join(f"{r:.2f}" for r in row))
+    print(f"mean 5 s residual along the road (m) by leader speed minus own (m/s), bins {DVL_EDGES}")
+    for lo, hi in ((5, 15), (15, 30), (30, 60), (60, 199)):
+        print(f"gap {lo}-{hi} m")
+        for name, (X, Y, CV) in [("corpus", (Xc, Yc, CVc))] + [(label(p), d[:3]) for p, d in files.items()]:
+            r, dvl, gap = (Y - CV)[:, -1, 0], X[:, FEATURES.index("dvl")], X[:, FEATURES.index("gap")]
+            cells = []
+            for a, b in zip(DVL_EDGES[:-1], DVL_EDGES[1:]):
+                m = (gap >= lo) & (gap < hi) & (dvl >= a) & (dvl < b)
+                cells.append(f"{r[m].mean():6.2f}" if m.sum() >= 30 else "     -")
+            print(f"  {name:38s} " + " ".join(cells))
+
+
 if __name__ == "__main__":
     args = sys.argv[1:]
+    if args[:1] == ["--leader"]:
+        if len(args) < 3:
+            sys.exit("usage: ceiling.py --leader A[,B...] FILE [FILE ...]")
+        leader_report(args[1].split(","), args[2:])
+        sys.exit(0)
     fitted = None
     if args[:1] == ["--fit"]:
         if len(args) < 3:
