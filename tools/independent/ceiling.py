@@ -171,8 +171,7 @@ def label(path):
 
 def leader_report(corpus, paths):
     """Ratio at 5 s of the corpus's ridge on each file, of the file's own (even ids, scored on
-    odd), and of the corpus's with one group of weights taken from the file's own; then the mean
-    5 s residual along the road by gap and leader speed difference, corpus and files."""
+    odd), and of the corpus's with one group of weights taken from the file's own."""
     parts = [load(p) for p in corpus]
     Xc, Yc, CVc = (np.concatenate([q[i] for q in parts]) for i in range(3))
     Wc = raw_weights(Xc, Yc, CVc)
@@ -189,10 +188,15 @@ def leader_report(corpus, paths):
                 W[RELATIVE.index(f)] = Wf[RELATIVE.index(f)]
             row.append(ratio(W, X[~even], Y[~even], CV[~even]))
         print(f"{label(p):40s} " + "  ".join(f"{r:.2f}" for r in row))
+    leader_bins([("corpus", (Xc, Yc, CVc))] + [(label(p), d[:3]) for p, d in files.items()])
+
+
+def leader_bins(named):
+    """Mean 5 s residual along the road by gap and leader speed minus own, per named sample set."""
     print(f"mean 5 s residual along the road (m) by leader speed minus own (m/s), bins {DVL_EDGES}")
     for lo, hi in ((5, 15), (15, 30), (30, 60), (60, 199)):
         print(f"gap {lo}-{hi} m")
-        for name, (X, Y, CV) in [("corpus", (Xc, Yc, CVc))] + [(label(p), d[:3]) for p, d in files.items()]:
+        for name, (X, Y, CV) in named:
             r, dvl, gap = (Y - CV)[:, -1, 0], X[:, FEATURES.index("dvl")], X[:, FEATURES.index("gap")]
             cells = []
             for a, b in zip(DVL_EDGES[:-1], DVL_EDGES[1:]):
