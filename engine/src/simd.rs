@@ -300,20 +300,13 @@ mod x86 {
     #[derive(Debug, Clone, Copy)]
     pub(crate) struct Avx512Emulated;
 
-    /// `$op` of [`Avx2`] on each half.
-    macro_rules! halves {
-        ($op:ident($($v:ident),*)) => {
-            [Avx2::$op($($v[0]),*), Avx2::$op($($v[1]),*)]
-        };
-    }
-
     /// The methods `$op(V, ...) -> V` that apply [`Avx2`]'s to each half.
     macro_rules! on_halves {
         ($($op:ident($($v:ident),*)),*) => {
             $(
                 #[inline(always)]
                 unsafe fn $op($($v: Self::V),*) -> Self::V {
-                    unsafe { halves!($op($($v),*)) }
+                    unsafe { [Avx2::$op($($v[0]),*), Avx2::$op($($v[1]),*)] }
                 }
             )*
         };

@@ -92,10 +92,11 @@ fn paper_preset_matches_candle() -> TestResult {
     let model = seeded(&cfg, 5, &groups)?;
     // The detected kernels, and AVX-512's (emulated, where the CPU lacks it: its paper-size
     // tiles take K in several blocks and the GRU in eight weight blocks).
-    for isa in [Isa::detect(), Isa::Avx512Emulated] {
-        if isa.is_supported() && !(isa == Isa::Avx512Emulated && Isa::detect() == Isa::Avx512) {
-            check(&model, &groups, isa, 1, None, true)?;
-        }
+    let avx512 = if Isa::Avx512.is_supported() { Isa::Avx512 } else { Isa::Avx512Emulated };
+    let mut isas = vec![Isa::detect(), avx512];
+    isas.dedup();
+    for isa in isas.into_iter().filter(|i| i.is_supported()) {
+        check(&model, &groups, isa, 1, None, true)?;
     }
     Ok(())
 }
