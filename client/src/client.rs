@@ -12,10 +12,11 @@ use lanecast_schema::{
     Prediction, RequestHeader, ResponseHeader, ResponseStatus, VehicleGroup, PROTOCOL_VERSION,
 };
 
+use crate::config::ClientConfig;
 use crate::error::{ClientError, Unserved};
 use crate::protocol::{
     iceoryx2_config, listener_name, ready_service_name, request_service_name, wake_service_name, IoxResponse,
-    Ipc, RequestResponseFactory, WaitStrategy, DEFAULT_SERVICE,
+    Ipc, RequestResponseFactory,
 };
 
 type IoxClient =
@@ -32,86 +33,6 @@ type Pending = iceoryx2::pending_response::PendingResponse<
 const BLOCK_SLICE: Duration = Duration::from_millis(10);
 /// How often a waiting client checks that the daemon it sent to is still the one serving.
 const LIVENESS_PERIOD: Duration = Duration::from_millis(10);
-
-/// Builder-style configuration of a [`Client`].
-///
-/// ```no_run
-/// use lanecast_client::{Client, ClientConfig, WaitStrategy};
-/// let client = Client::connect(ClientConfig::new().service("lanecast").wait_strategy(WaitStrategy::Block));
-/// ```
-#[derive(Debug, Clone)]
-pub struct ClientConfig {
-    service: String,
-    max_groups_per_request: usize,
-    max_in_flight: usize,
-    wait: WaitStrategy,
-    budget: Duration,
-    iceoryx2_config: Option<PathBuf>,
-}
-
-impl Default for ClientConfig {
-    fn default() -> Self {
-        Self {
-            service: DEFAULT_SERVICE.to_string(),
-            max_groups_per_request: 64,
-            max_in_flight: 4,
-            wait: WaitStrategy::Block,
-            budget: Duration::ZERO,
-            iceoryx2_config: None,
-        }
-    }
-}
-
-impl ClientConfig {
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Base service name the daemon serves (default `lanecast`).
-    pub fn service(mut self, name: &str) -> Self {
-        self.service = name.to_string();
-        self
-    }
-
-    /// Largest number of groups one request of this client carries (sizes its shared memory).
-    /// Must not exceed the daemon's `max_groups_per_request`.
-    pub fn max_groups_per_request(mut self, n: usize) -> Self {
-        self.max_groups_per_request = n.max(1);
-        self
-    }
-
-    /// Requests this client may have in flight at once (`submit` without `poll`).
-    /// Must not exceed the daemon's `max_requests_per_client`.
-    pub fn max_in_flight(mut self, n: usize) -> Self {
-        self.max_in_flight = n.max(1);
-        self
-    }
-
-    /// How [`Client::predict`] waits for its response.
-    pub fn wait_strategy(mut self, wait: WaitStrategy) -> Self {
-        self.wait = wait;
-        self
-    }
-
-    /// How long the groups may wait in the daemon before their answer is useless
-    /// (`Duration::ZERO`, the default, means no deadline).
-    pub fn budget(mut self, budget: Duration) -> Self {
-        self.budget = budget;
-        self
-    }
-
-    /// iceoryx2 configuration file, the same the daemon was given with `--iceoryx2-config`.
-    /// Without it the client uses iceoryx2's built-in defaults, never `config/iceoryx2.toml`
-    /// of the current directory.
-    pub fn iceoryx2_config(mut self, path: impl Into<PathBuf>) -> Self {
-        self.iceoryx2_config = Some(path.into());
-        self
-    }
-
-    pub fn service_name(&self) -> &str {
-        &self.service
-    }
-}
 
 /// Handle of a submitted request, to [`Client::poll`] or [`Client::wait`] on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -14,6 +14,7 @@
 //! The C ABI is the `lanecast-ffi` crate (`ffi/`).
 
 mod client;
+mod config;
 mod error;
 mod frame;
 #[cfg(feature = "json")]
@@ -21,7 +22,8 @@ pub mod json;
 mod reload;
 mod status;
 
-pub use client::{Client, ClientConfig, ResponseView, Ticket};
+pub use client::{Client, ResponseView, Ticket};
+pub use config::ClientConfig;
 pub use error::{ClientError, Iceoryx2Error, Unserved};
 pub use frame::{FrameBuilder, FrameBuilderConfig, TrackedObject};
 pub use lanecast_schema as schema;
