@@ -24,6 +24,9 @@ pub const VERSION: u32 = 2;
 pub(crate) const HEADER_LEN: u64 = 48;
 /// Where the split byte sits in a record: after recording u32, target u32 and frame i64.
 const SPLIT_OFFSET: usize = 16;
+/// Most history or future steps a cache may declare (the model uses 16 and 25): a header past
+/// it is damaged, and its record length would overflow.
+const MAX_STEPS: u32 = 1000;
 
 /// The versioned header of a cache file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -137,17 +140,26 @@ impl CacheWriter {
 
     /// Writes the final count and checksum, syncs and renames the file into place; returns
     /// the header.
+    /// Completes the header and renames the file into place; on failure the partial file is
+    /// removed, so a failed run leaves nothing behind.
     pub fn finish(mut self) -> Result<CacheHeader, DataError> {
         let partial = self.partial.clone();
-        let io = |e| DataError::io(&partial, e);
         self.header.checksum = self.crc.clone().finalize();
-        self.out.flush().map_err(io)?;
-        let mut file = self.out.into_inner().map_err(|e| io(e.into_error()))?;
+        let header = self.header;
+        let done = Self::complete(self.out, &header, &partial)
+            .and_then(|()| std::fs::rename(&partial, &self.path).map_err(|e| DataError::io(&self.path, e)));
+        if done.is_err() {
+            let _ = std::fs::remove_file(&partial);
+        }
+        done.map(|()| header)
+    }
+
+    fn complete(out: BufWriter<File>, header: &CacheHeader, partial: &Path) -> Result<(), DataError> {
+        let io = |e| DataError::io(partial, e);
+        let mut file = out.into_inner().map_err(|e| io(e.into_error()))?;
         file.seek(SeekFrom::Start(0)).map_err(io)?;
-        file.write_all(&self.header.encode()).map_err(io)?;
-        file.sync_all().map_err(io)?;
-        std::fs::rename(&self.partial, &self.path).map_err(|e| DataError::io(&self.path, e))?;
-        Ok(self.header)
+        file.write_all(&header.encode()).map_err(io)?;
+        file.sync_all().map_err(io)
     }
 
     /// Drops the unfinished file (a failed run leaves nothing behind).
@@ -326,8 +338,21 @@ fn decode_header(path: &Path, raw: &[u8]) -> Result<CacheHeader, DataError> {
     let (dt, count, checksum) = (c.f32(), c.u64(), c.u32());
     match (history, future, nodes, features, dt, count, checksum) {
         (Some(history), Some(future), Some(n), Some(f), Some(dt), Some(count), Some(checksum))
-            if n as usize == N_NODES && f as usize == FEATURES && history > 0 && future > 0 =>
+            if n as usize == N_NODES && f as usize == FEATURES =>
         {
+            let steps = 1..=MAX_STEPS;
+            if !steps.contains(&history) || !steps.contains(&future) {
+                return Err(DataError::format(
+                    path,
+                    format!("cache header: {history} history and {future} future steps, each must be 1-{MAX_STEPS}"),
+                ));
+            }
+            if !(dt.is_finite() && dt > 0.0) {
+                return Err(DataError::format(
+                    path,
+                    format!("cache header: step dt = {dt} s, not a positive time"),
+                ));
+            }
             Ok(CacheHeader { version, history, future, dt, count, checksum })
         }
         _ => Err(DataError::format(path, "bad cache header")),

@@ -16,7 +16,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::csvutil::CsvFile;
+use crate::csvutil::{CsvFile, ID_RANGE, LANE_RANGE};
 use crate::error::DataError;
 use crate::track::{track_from_points, Recording, TrackPoint, VehicleClass};
 
@@ -165,14 +165,14 @@ pub fn read_recording(dir: &Path, prefix: &str, dt: f32) -> Result<Recording, Da
         if frame.rem_euclid(factor) != 0 {
             continue;
         }
-        let id: u32 = csv.parse(cols[1], "id")?;
+        let id = csv.int_in(cols[1], "id", ID_RANGE)? as u32;
         let v = vehicles
             .get(&id)
             .ok_or_else(|| csv.malformed(format!("id {id} is not in {}", meta_path.display())))?;
-        let f = |i: usize, what: &str| csv.number(cols[i], what);
+        let f = |i: usize, what: &str| csv.coordinate(cols[i], what);
         let xc = f(2, "x")? + f(4, "width")? / 2.0;
         let yc = f(3, "y")? + f(5, "height")? / 2.0;
-        let lane_id = csv.parse_int(cols[6], "laneId")? as i32;
+        let lane_id = csv.int_in(cols[6], "laneId", LANE_RANGE)? as i32;
         let p = if v.direction == 1 {
             TrackPoint::observation(-xc, yc, u - lane_id)
         } else {
@@ -180,13 +180,13 @@ pub fn read_recording(dir: &Path, prefix: &str, dt: f32) -> Result<Recording, Da
         };
         points.entry(id).or_default().push((frame / factor, p));
     }
-    let tracks = points
-        .into_iter()
-        .filter_map(|(id, pts)| {
-            let v = vehicles.get(&id)?;
-            track_from_points(id, v.direction, v.class, (v.length, v.width), pts, dt)
-        })
-        .collect();
+    let mut tracks = Vec::with_capacity(points.len());
+    for (id, pts) in points {
+        let v = vehicles[&id];
+        let track = track_from_points(id, v.direction, v.class, (v.length, v.width), pts, dt)
+            .map_err(|e| DataError::format(&tracks_path, e))?;
+        tracks.extend(track);
+    }
     Ok(Recording { id: meta.id, frames_per_step: factor, source_rows: rows, tracks })
 }
 
@@ -212,7 +212,7 @@ pub fn read_recording_meta(path: &Path) -> Result<RecordingMeta, DataError> {
         return Err(DataError::format(path, "no recording row"));
     }
     Ok(RecordingMeta {
-        id: csv.parse_int(cols[0], "id")? as u32,
+        id: csv.int_in(cols[0], "id", ID_RANGE)? as u32,
         frame_rate: csv.number(cols[1], "frameRate")?,
         upper_markings: parse_markings(&csv, cols[2], "upperLaneMarkings")?,
         lower_markings: parse_markings(&csv, cols[3], "lowerLaneMarkings")?,
@@ -249,12 +249,15 @@ fn read_tracks_meta(path: &Path) -> Result<BTreeMap<u32, VehicleMeta>, DataError
             return Err(csv.malformed(format!("drivingDirection {direction}, expected 1 or 2")));
         }
         let meta = VehicleMeta {
-            length: csv.number(cols[1], "width")?,
-            width: csv.number(cols[2], "height")?,
+            length: csv.size(cols[1], "width")?,
+            width: csv.size(cols[2], "height")?,
             class,
             direction: direction as u8,
         };
-        out.insert(csv.parse_int(cols[0], "id")? as u32, meta);
+        let id = csv.int_in(cols[0], "id", ID_RANGE)? as u32;
+        if out.insert(id, meta).is_some() {
+            return Err(csv.malformed(format!("id {id} appears twice")));
+        }
     }
     Ok(out)
 }

@@ -13,7 +13,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::csvutil::CsvFile;
+use crate::csvutil::{CsvFile, ID_RANGE, LANE_RANGE};
 use crate::error::DataError;
 use crate::track::{track_from_points, Recording, TrackPoint, VehicleClass};
 
@@ -74,10 +74,10 @@ pub fn read_file(path: &Path, dt: f32) -> Result<Vec<Recording>, DataError> {
         if frame.rem_euclid(factor) != 0 {
             continue;
         }
-        let id = csv.parse_int(cols[0], "Vehicle_ID")? as u32;
-        let f = |i: usize, what: &str| csv.number(cols[i], what);
-        let length = f(4, "v_Length")? * FEET;
-        let width = f(5, "v_Width")? * FEET;
+        let id = csv.int_in(cols[0], "Vehicle_ID", ID_RANGE)? as u32;
+        let f = |i: usize, what: &str| csv.coordinate(cols[i], what);
+        let length = csv.size(cols[4], "v_Length")? * FEET;
+        let width = csv.size(cols[5], "v_Width")? * FEET;
         let class = match csv.parse_int(cols[6], "v_Class")? {
             1 => VehicleClass::Motorcycle,
             2 => VehicleClass::Car,
@@ -87,20 +87,20 @@ pub fn read_file(path: &Path, dt: f32) -> Result<Vec<Recording>, DataError> {
         let p = TrackPoint::observation(
             f(3, "Local_Y")? * FEET - length / 2.0,
             -f(2, "Local_X")? * FEET,
-            csv.parse_int(cols[7], "Lane_ID")? as i32 - 1,
+            csv.int_in(cols[7], "Lane_ID", LANE_RANGE)? as i32 - 1,
         );
         let entry = locations[li].1.entry(id).or_insert((class, (length, width), Vec::new()));
         entry.2.push((frame / factor, p));
     }
-    Ok(locations
-        .into_iter()
-        .enumerate()
-        .map(|(i, (_, vehicles, rows))| {
-            let tracks = vehicles
-                .into_iter()
-                .filter_map(|(id, (class, size, pts))| track_from_points(id, 0, class, size, pts, dt))
-                .collect();
-            Recording { id: i as u32 + 1, frames_per_step: factor, source_rows: rows, tracks }
-        })
-        .collect())
+    let mut out = Vec::with_capacity(locations.len());
+    for (i, (_, vehicles, rows)) in locations.into_iter().enumerate() {
+        let mut tracks = Vec::with_capacity(vehicles.len());
+        for (id, (class, size, pts)) in vehicles {
+            tracks.extend(
+                track_from_points(id, 0, class, size, pts, dt).map_err(|e| DataError::format(path, e))?,
+            );
+        }
+        out.push(Recording { id: i as u32 + 1, frames_per_step: factor, source_rows: rows, tracks });
+    }
+    Ok(out)
 }

@@ -7,6 +7,8 @@
 //! (`present = 0`, all features 0) where it has no data. Positions are in the target-at-T
 //! frame: origin at the target's centre at T, x the driving direction, y positive left.
 
+use std::collections::HashMap;
+
 use crate::labels::{
     lane_change_events, lateral_labels, longitudinal_labels, LabelConfig, Lateral, Longitudinal,
 };
@@ -170,7 +172,7 @@ pub fn for_each_sample<E>(
 /// --every-sample`) asks this.
 pub fn sample_steps(track: &Track, cfg: &SampleConfig) -> Vec<i64> {
     let (h, f) = (cfg.history as i64, cfg.future as i64);
-    let stride = cfg.stride.max(1) as i64;
+    let stride = i64::try_from(cfg.stride.max(1)).unwrap_or(i64::MAX);
     let mut valid_run = 0i64;
     let mut complete = Vec::new();
     // complete[k]: the window of h + f steps ending at step start + k is fully present.
@@ -187,29 +189,28 @@ pub fn sample_steps(track: &Track, cfg: &SampleConfig) -> Vec<i64> {
         .collect()
 }
 
-/// Track indices present at each step.
+/// Track indices present at each step. Keyed by step, not dense over the recording: frame
+/// numbers come from the file, and two tracks far apart must not cost memory for the steps
+/// between them.
 struct StepIndex {
-    first: i64,
-    present: Vec<Vec<usize>>,
+    present: HashMap<i64, Vec<usize>>,
 }
 
 impl StepIndex {
     fn new(tracks: &[Track]) -> Self {
-        let first = tracks.iter().map(|t| t.start).min().unwrap_or(0);
-        let last = tracks.iter().map(Track::end).max().unwrap_or(0);
-        let mut present = vec![Vec::new(); (last - first).max(0) as usize];
+        let mut present: HashMap<i64, Vec<usize>> = HashMap::new();
         for (i, t) in tracks.iter().enumerate() {
             for (k, p) in t.points.iter().enumerate() {
                 if p.is_some_and(|p| p.confirmed) {
-                    present[(t.start - first) as usize + k].push(i);
+                    present.entry(t.start + k as i64).or_default().push(i);
                 }
             }
         }
-        Self { first, present }
+        Self { present }
     }
 
     fn at(&self, step: i64) -> &[usize] {
-        usize::try_from(step - self.first).ok().and_then(|k| self.present.get(k)).map_or(&[], Vec::as_slice)
+        self.present.get(&step).map_or(&[], Vec::as_slice)
     }
 }
 

@@ -82,8 +82,14 @@ pub struct Recording {
     pub tracks: Vec<Track>,
 }
 
+/// The longest time one track may span, first to last observation: a vehicle in a section
+/// a camera or a drone sees, or a jam an onboard sensor follows. A longer span is a damaged
+/// frame number, and would be held densely in memory.
+pub const MAX_TRACK_SPAN_S: f32 = 3600.0;
+
 /// Builds a track from sparse `(step, point)` observations at model step `dt`; sorts, drops
-/// duplicates, leaves gaps empty and estimates the velocities.
+/// duplicates, leaves gaps empty and estimates the velocities. `Ok(None)` for no points; an
+/// error (for the reader to put beside the file) for a span past [`MAX_TRACK_SPAN_S`].
 pub(crate) fn track_from_points(
     id: u32,
     road: u8,
@@ -91,18 +97,28 @@ pub(crate) fn track_from_points(
     size: (f32, f32),
     mut points: Vec<(i64, TrackPoint)>,
     dt: f32,
-) -> Option<Track> {
+) -> Result<Option<Track>, String> {
     points.sort_by_key(|(step, _)| *step);
     points.dedup_by_key(|(step, _)| *step);
-    let start = points.first()?.0;
-    let end = points.last()?.0 + 1;
+    let (Some(&(start, _)), Some(&(last, _))) = (points.first(), points.last()) else {
+        return Ok(None);
+    };
+    let span = last.saturating_sub(start);
+    if span as f64 * f64::from(dt) > f64::from(MAX_TRACK_SPAN_S) {
+        return Err(format!(
+            "vehicle {id} spans model steps {start} to {last}, {:.0} s; a track may span at most \
+             {MAX_TRACK_SPAN_S} s (a damaged frame number?)",
+            span as f64 * f64::from(dt)
+        ));
+    }
+    let end = last + 1;
     let mut dense = vec![None; (end - start) as usize];
     for (step, p) in points {
         dense[(step - start) as usize] = Some(p);
     }
     let mut track = Track { id, road, class, length: size.0, width: size.1, start, points: dense };
     estimate_velocities(&mut track, dt);
-    Some(track)
+    Ok(Some(track))
 }
 
 /// Sets every point's velocity with the causal estimator of `lanecast_vocab::kinematics` at

@@ -189,3 +189,63 @@ fn non_finite_values_are_rejected_with_file_and_line() {
         "{err}"
     );
 }
+
+/// Values a reader once took in silence or crashed on (2026-12-24 hunt): each is an error
+/// naming file, line and field.
+#[test]
+fn damaged_values_are_errors_not_wraps_or_crashes() {
+    let row = |frame: &str, id: &str, x: &str, lane: &str| {
+        format!("{frame},{id},{x},13.50,4.85,2.12,-30.00,0.20,0.00,0.00,100.00,300.00,0.00,0.00,0.00,0.00,0,0,0,0,0,0,0,0,{lane}\n")
+    };
+    let cases = [
+        (row("15", "1", "3e38", "3"), "x: 300000000000000000000000000000000000000 is beyond"),
+        (row("15", "1", "100.0", "4294967299"), "laneId: 4294967299 is outside -1000 to 1000"),
+        (row("15", "4294967297", "100.0", "3"), "id: 4294967297 is outside 0 to 4294967295"),
+        ("15,1,2\n".to_string(), "3 fields where the header has 25"),
+    ];
+    for (i, (extra, want)) in cases.iter().enumerate() {
+        let dir = common::temp_dir(&format!("highd-damaged-{i}"));
+        write_highd(&dir, extra);
+        let err = highd::read_dir(&dir, 0.2).expect_err(want);
+        let text = err.to_string();
+        assert!(text.contains("01_tracks.csv: line 22") && text.contains(want), "{text}");
+    }
+}
+
+/// A frame number far off would make the track span centuries: refused before any memory is
+/// reserved for it. Two vehicles far apart in time are fine.
+#[test]
+fn a_track_spanning_more_than_an_hour_is_refused() {
+    let dir = common::temp_dir("highd-far-frame");
+    write_highd(&dir, "9000000000000000,1,100.0,13.50,4.85,2.12,-30.00,0.20,0.00,0.00,100.00,300.00,0.00,0.00,0.00,0.00,0,0,0,0,0,0,0,0,3\n");
+    let err = highd::read_dir(&dir, 0.2).expect_err("far frame");
+    assert!(err.to_string().contains("vehicle 1 spans model steps 1 to 1800000000000000"), "{err}");
+    let dir = common::temp_dir("highd-far-vehicle");
+    write_highd(&dir, "");
+    let path = dir.join("01_tracks.csv");
+    let text = std::fs::read_to_string(&path).expect("read");
+    let shifted: String = text
+        .lines()
+        .map(|l| match l.split_once(",2,").and_then(|(f, rest)| Some((f.parse::<i64>().ok()?, rest))) {
+            Some((frame, rest)) => format!("{},2,{rest}\n", frame + 900_000_000_000_000),
+            None => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(&path, shifted).expect("write");
+    let recs = highd::read_dir(&dir, 0.2).expect("two vehicles far apart");
+    assert_eq!(recs[0].tracks[1].start, 180_000_000_000_001);
+    // The sample path indexes steps sparsely (it once reserved memory for every step between).
+    assert!(lanecast_data::extract_samples(&recs[0], &lanecast_data::SampleConfig::default()).is_empty());
+}
+
+#[test]
+fn a_duplicate_vehicle_id_in_the_meta_file_is_refused() {
+    let dir = common::temp_dir("highd-dup-meta");
+    write_highd(&dir, "");
+    let path = dir.join("01_tracksMeta.csv");
+    let mut text = std::fs::read_to_string(&path).expect("read");
+    text += "2,4.00,2.00,1,10,10,Car,2,10.00,25.00,25.00,25.00,-1.00,-1.00,-1.00,0\n";
+    std::fs::write(&path, text).expect("write");
+    let err = highd::read_dir(&dir, 0.2).expect_err("duplicate");
+    assert!(err.to_string().contains("01_tracksMeta.csv: line 4: id 2 appears twice"), "{err}");
+}

@@ -165,3 +165,47 @@ fn mapped_cache_names_the_file_and_the_bad_record() {
     }
     assert!(mapped.indices(Split::Train).is_err());
 }
+
+/// A header whose step counts would overflow the record length, or whose dt is no time, is
+/// refused by name, with a valid checksum over its (empty) records (2026-12-24 hunt: it once
+/// panicked in the split scan).
+#[test]
+fn a_damaged_header_with_a_valid_checksum_is_refused() {
+    let path = common::temp_dir("cache-header").join("samples.bin");
+    let header = |history: u32, future: u32, dt: f32| {
+        let mut b = b"LNCSAMPL".to_vec();
+        for v in [2, history, future, 9, 8] {
+            b.extend(u32::to_le_bytes(v));
+        }
+        b.extend(dt.to_le_bytes());
+        b.extend(0u64.to_le_bytes());
+        b.extend(crc32fast::hash(&[]).to_le_bytes());
+        b.extend(0u32.to_le_bytes());
+        b
+    };
+    for (bytes, want) in [
+        (header(u32::MAX, 1, 0.2), "4294967295 history and 1 future steps, each must be 1-1000"),
+        (header(16, 0, 0.2), "16 history and 0 future steps"),
+        (header(16, 25, f32::NAN), "step dt = NaN s, not a positive time"),
+        (header(16, 25, 0.0), "step dt = 0 s"),
+    ] {
+        std::fs::write(&path, bytes).expect("write");
+        for err in [SampleCache::read(&path).expect_err(want), MappedCache::open(&path).expect_err(want)] {
+            let text = err.to_string();
+            assert!(text.contains(&path.display().to_string()) && text.contains(want), "{text}");
+        }
+    }
+}
+
+#[test]
+fn a_cache_that_cannot_be_renamed_into_place_leaves_no_partial_file() {
+    let dir = common::temp_dir("cache-into-dir");
+    let target = dir.join("taken");
+    std::fs::create_dir(&target).expect("mkdir");
+    let cfg = SampleConfig::default();
+    let mut w = lanecast_data::CacheWriter::create(&target, &cfg).expect("create");
+    extract_samples(&scene(), &cfg).iter().for_each(|s| w.push(s).expect("push"));
+    let err = w.finish().expect_err("a directory is in the way");
+    assert!(err.to_string().contains("taken"), "{err}");
+    assert!(!dir.join("taken.partial").exists(), "the partial file stays behind");
+}
