@@ -2,11 +2,13 @@
 //! corpus of many (in parallel), from the classic scene or a named profile.
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use lanecast_data::sim::{simulate_many, total_frames, Profile, Sensor, SimConfig, SimSummary};
+use lanecast_data::DataError;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -96,18 +98,29 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let configs = args.configs()?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let total: u64 = configs.iter().map(total_frames).sum();
-    let done = AtomicU64::new(0);
+    let (done, stop) = (AtomicU64::new(0), AtomicBool::new(false));
     let start = Instant::now();
     let mut bar = crate::progress::bar("frames simulated")?;
+    let _ = SignalHandler::last_signal(); // Ctrl-C now stops the recordings in progress cleanly
     let summaries = std::thread::scope(|scope| {
-        let work = scope.spawn(|| simulate_many(&configs, &args.out, jobs, &done));
+        let work = scope.spawn(|| simulate_many(&configs, &args.out, jobs, &done, &stop));
         while !work.is_finished() {
             bar.set(done.load(Ordering::Relaxed), total);
+            if SignalHandler::termination_requested() {
+                stop.store(true, Ordering::Relaxed);
+            }
             std::thread::sleep(Duration::from_millis(200));
         }
         work.join().map_err(|_| anyhow::anyhow!("a simulation thread panicked"))
-    })?
-    .with_context(|| format!("simulating into {}", args.out.display()))?;
+    })?;
+    let summaries = match summaries {
+        Err(DataError::Interrupted) => anyhow::bail!(
+            "interrupted: the recordings in progress were dropped (no partial file, and files of an earlier run with \
+             their numbers are untouched); the recordings finished before are complete in {}",
+            args.out.display()
+        ),
+        other => other.with_context(|| format!("simulating into {}", args.out.display()))?,
+    };
     bar.finish();
     for (cfg, s) in configs.iter().zip(&summaries) {
         print_summary(cfg, s);

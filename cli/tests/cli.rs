@@ -73,3 +73,49 @@ fn preprocess_exits_non_zero_on_bad_input() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Ctrl-C during `simulate` drops the recording in progress and says so; an earlier recording
+/// of the same number keeps its bytes (it was once truncated in place). Absurd demand is refused
+/// (it once never finished: arrivals without end at one instant).
+#[test]
+fn simulate_interrupted_leaves_the_last_good_recording_and_says_so() {
+    let dir = std::env::temp_dir().join(format!("lanecast-cli-sigint-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    lanecast(["simulate", "--minutes", "0.2", "--seed", "3", "--out", "rec"], Some(&dir));
+    let files =
+        ["01_tracks.csv", "01_tracksMeta.csv", "01_recordingMeta.csv"].map(|f| dir.join("rec").join(f));
+    let before = files.clone().map(|f| std::fs::read(f).expect("first recording"));
+
+    let child = Command::new(env!("CARGO_BIN_EXE_lanecast"))
+        .args(["simulate", "--minutes", "60", "--seed", "4", "--jobs", "1", "--out", "rec"])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let partial = dir.join("rec/01_tracks.csv.partial");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !partial.exists() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(partial.exists(), "the run never started writing");
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().expect("kill").success());
+    let out = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("interrupted: the recordings in progress were dropped"),
+        "{stderr}"
+    );
+    assert!(!partial.exists() && !dir.join("rec/01_tracksMeta.csv.partial").exists());
+    for (f, bytes) in files.iter().zip(&before) {
+        assert_eq!(&std::fs::read(f).expect("still there"), bytes, "{} changed", f.display());
+    }
+
+    for flow in ["1e30", "inf", "NaN"] {
+        let err = fails(&["simulate", "--minutes", "0.1", "--flow", flow, "--out", "x"], &dir);
+        assert!(err.contains("flows must be 0 to 20000 vehicles/h"), "{flow}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -19,6 +19,9 @@ pub enum DataError {
     Format { path: PathBuf, message: String },
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// A stop was asked for (Ctrl-C): the work in progress was dropped, finished files stay.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl DataError {

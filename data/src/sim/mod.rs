@@ -20,7 +20,7 @@ pub mod traffic;
 pub mod writer;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -34,6 +34,10 @@ pub use profile::Profile;
 use road::{Direction, Road};
 use traffic::{Demand, Traffic};
 use writer::{HighdWriter, FRAME_RATE};
+
+/// Highest demand per lane a configuration may ask for, vehicles/h: several times a lane's
+/// capacity (about 2,400), so any jam can be made, while arrivals still come one at a time.
+pub const MAX_FLOW: f32 = 20_000.0;
 
 /// What to simulate: one recording.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,9 +112,13 @@ impl SimConfig {
                 self.lanes, self.minutes
             ));
         }
-        if !(self.flow >= 0.0 && self.ramp_flow >= 0.0 && (0.0..=1.0).contains(&self.truck_share)) {
+        let flows = 0.0..=MAX_FLOW;
+        if !(flows.contains(&self.flow)
+            && flows.contains(&self.ramp_flow)
+            && (0.0..=1.0).contains(&self.truck_share))
+        {
             return bad(format!(
-                "flows must be >= 0 and the truck share in 0..=1 (flow {}, ramp {}, trucks {})",
+                "flows must be 0 to {MAX_FLOW} vehicles/h and the truck share in 0..=1 (flow {}, ramp {}, trucks {})",
                 self.flow, self.ramp_flow, self.truck_share
             ));
         }
@@ -167,11 +175,23 @@ pub struct SimSummary {
 }
 
 /// Runs a simulation and writes `NN_*.csv` into `out_dir`; `progress(done, total)` per second
-/// of simulated time (in frames).
+/// of simulated time (in frames). The files appear complete or not at all: they are written
+/// as `.partial` and renamed at the end.
 pub fn simulate(
     cfg: &SimConfig,
     out_dir: &Path,
     progress: &mut dyn FnMut(u64, u64),
+) -> Result<SimSummary, DataError> {
+    simulate_until(cfg, out_dir, progress, &|| false)
+}
+
+/// [`simulate`] that gives up with [`DataError::Interrupted`] once `stop()` is true (asked
+/// once per second of simulated time), leaving no file of this recording behind.
+pub fn simulate_until(
+    cfg: &SimConfig,
+    out_dir: &Path,
+    progress: &mut dyn FnMut(u64, u64),
+    stop: &dyn Fn() -> bool,
 ) -> Result<SimSummary, DataError> {
     cfg.check()?;
     let mut rng = StdRng::seed_from_u64(cfg.seed);
@@ -204,6 +224,9 @@ pub fn simulate(
         }
         if step % 25 == 0 || step + 1 == total {
             progress(step + 1, total);
+            if stop() {
+                return Err(DataError::Interrupted);
+            }
         }
     }
     let rest = recorder.take_all();
@@ -234,12 +257,14 @@ pub fn total_frames(cfg: &SimConfig) -> u64 {
 
 /// Runs every configuration into `out_dir` on `jobs` threads (each recording is independent
 /// and holds only the vehicles in view), adding simulated frames to `done` as it goes.
-/// Summaries come back in the order of `configs`.
+/// Summaries come back in the order of `configs`. Once `stop` is set, the recordings in
+/// progress are dropped and the call ends with [`DataError::Interrupted`]; finished ones stay.
 pub fn simulate_many(
     configs: &[SimConfig],
     out_dir: &Path,
     jobs: usize,
     done: &AtomicU64,
+    stop: &AtomicBool,
 ) -> Result<Vec<SimSummary>, DataError> {
     let mut ids: Vec<u32> = configs.iter().map(|c| c.recording).collect();
     ids.sort_unstable();
@@ -255,10 +280,11 @@ pub fn simulate_many(
             .par_iter()
             .map(|cfg| {
                 let mut last = 0;
-                simulate(cfg, out_dir, &mut |d, _| {
+                let progress = &mut |d, _| {
                     done.fetch_add(d - last, Ordering::Relaxed);
                     last = d;
-                })
+                };
+                simulate_until(cfg, out_dir, progress, &|| stop.load(Ordering::Relaxed))
             })
             .collect()
     })

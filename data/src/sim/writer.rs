@@ -26,15 +26,40 @@ pub struct TrackMeta {
     pub speed_sum: f64,
 }
 
-/// Streams vehicle logs into the three files of one recording.
+/// Streams vehicle logs into the three files of one recording, each written as `.partial`
+/// and renamed by [`HighdWriter::finish`]: an interrupted or failed run leaves neither a
+/// truncated recording nor damage to an earlier one of the same number (dropping the writer
+/// unfinished removes its partial files).
 #[derive(Debug)]
 pub struct HighdWriter {
     paths: [PathBuf; 3],
+    partials: [PathBuf; 3],
     tracks: csv::Writer<BufWriter<File>>,
     meta: csv::Writer<BufWriter<File>>,
     pending: BTreeMap<u32, VehicleLog>,
     next_id: u32,
-    pub summaries: Vec<TrackMeta>,
+    summaries: Vec<TrackMeta>,
+    finished: bool,
+}
+
+impl Drop for HighdWriter {
+    fn drop(&mut self) {
+        if !self.finished {
+            for p in &self.partials {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+    }
+}
+
+fn partial(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".partial");
+    PathBuf::from(name)
+}
+
+fn rename(from: &Path, to: &Path) -> Result<(), DataError> {
+    std::fs::rename(from, to).map_err(|e| DataError::io(to, e))
 }
 
 fn num(v: f32) -> String {
@@ -50,15 +75,32 @@ impl HighdWriter {
     pub fn create(dir: &Path, recording: u32) -> Result<Self, DataError> {
         std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
         let paths = recording_paths(dir, &format!("{recording:02}"));
+        let partials = paths.clone().map(|p| partial(&p));
         let open = |p: &Path| -> Result<csv::Writer<BufWriter<File>>, DataError> {
             let f = File::create(p).map_err(|e| DataError::io(p, e))?;
             Ok(csv::Writer::from_writer(BufWriter::with_capacity(1 << 20, f)))
         };
-        let mut tracks = open(&paths[2])?;
-        tracks.write_record(TRACKS_COLUMNS).map_err(|e| csv_err(&paths[2], e))?;
-        let mut meta = open(&paths[1])?;
-        meta.write_record(TRACKS_META_COLUMNS).map_err(|e| csv_err(&paths[1], e))?;
-        Ok(Self { paths, tracks, meta, pending: BTreeMap::new(), next_id: 1, summaries: Vec::new() })
+        let tracks = open(&partials[2])?;
+        let meta = match open(&partials[1]) {
+            Ok(meta) => meta,
+            Err(e) => {
+                let _ = std::fs::remove_file(&partials[2]);
+                return Err(e);
+            }
+        };
+        let mut w = Self {
+            paths,
+            partials,
+            tracks,
+            meta,
+            pending: BTreeMap::new(),
+            next_id: 1,
+            summaries: Vec::new(),
+            finished: false,
+        };
+        w.tracks.write_record(TRACKS_COLUMNS).map_err(|e| csv_err(&w.partials[2], e))?;
+        w.meta.write_record(TRACKS_META_COLUMNS).map_err(|e| csv_err(&w.partials[1], e))?;
+        Ok(w)
     }
 
     pub fn paths(&self) -> &[PathBuf; 3] {
@@ -78,7 +120,7 @@ impl HighdWriter {
     }
 
     fn write_vehicle(&mut self, log: &VehicleLog) -> Result<(), DataError> {
-        let p2 = self.paths[2].clone();
+        let p2 = self.partials[2].clone();
         for r in &log.rows {
             let mut rec: Vec<String> = vec![r.frame.to_string(), r.id.to_string()];
             rec.extend(r.values.iter().map(|v| num(*v)));
@@ -125,19 +167,20 @@ impl HighdWriter {
             num(positive_min(12)),
             m.lane_changes.to_string(),
         ];
-        let p1 = self.paths[1].clone();
+        let p1 = self.partials[1].clone();
         self.meta.write_record(rec).map_err(|e| csv_err(&p1, e))?;
         self.summaries.push(m);
         Ok(())
     }
 
-    /// Writes the remaining vehicles and the recording meta.
+    /// Writes the remaining vehicles and the recording meta, then renames the three files
+    /// into place (the recording meta last).
     pub fn finish(mut self, recording: u32, frames: u32, road: &Road) -> Result<Vec<TrackMeta>, DataError> {
         let rest: Vec<VehicleLog> = std::mem::take(&mut self.pending).into_values().collect();
         for log in &rest {
             self.write_vehicle(log)?;
         }
-        let (p1, p2) = (self.paths[1].clone(), self.paths[2].clone());
+        let (p1, p2) = (self.partials[1].clone(), self.partials[2].clone());
         self.tracks.flush().map_err(|e| DataError::io(&p2, e))?;
         self.meta.flush().map_err(|e| DataError::io(&p1, e))?;
         let s = &self.summaries;
@@ -160,13 +203,17 @@ impl HighdWriter {
             markings(road.upper_markings()),
             markings(road.lower_markings()),
         ];
-        let p0 = &self.paths[0];
+        let p0 = &self.partials[0];
         let f = File::create(p0).map_err(|e| DataError::io(p0, e))?;
         let mut w = csv::Writer::from_writer(f);
         w.write_record(RECORDING_META_COLUMNS).map_err(|e| csv_err(p0, e))?;
         w.write_record(rec).map_err(|e| csv_err(p0, e))?;
         w.flush().map_err(|e| DataError::io(p0, e))?;
-        Ok(self.summaries)
+        for k in [2, 1, 0] {
+            rename(&self.partials[k], &self.paths[k])?;
+        }
+        self.finished = true;
+        Ok(std::mem::take(&mut self.summaries))
     }
 }
 
