@@ -58,29 +58,29 @@ pub struct ModelArgs {
 /// How to train it.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ScheduleArgs {
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = at_least_one)]
     pub epochs: usize,
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = at_least_one)]
     pub batch: usize,
     /// Adam's learning rate (the paper's is 0.01: too high for the profile corpus).
-    #[arg(long, default_value_t = TrainOptions::default().learning_rate)]
+    #[arg(long, default_value_t = TrainOptions::default().learning_rate, value_parser = positive)]
     pub lr: f64,
-    /// Learning-rate factor per epoch (the paper's is 0.95).
-    #[arg(long, default_value_t = TrainOptions::default().lr_decay)]
+    /// Learning-rate factor per epoch (the paper's is 0.95), above 0 and at most 1.
+    #[arg(long, default_value_t = TrainOptions::default().lr_decay, value_parser = decay)]
     pub lr_decay: f64,
     /// Global gradient-norm limit.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = positive)]
     pub clip: f64,
     /// Epochs of MSE before switching to the NLL (eq. 36).
     #[arg(long, default_value_t = LossConfig::default().mse_warmup_epochs)]
     pub mse_epochs: usize,
     /// Weight of the penalty on bends along the horizon of the per-step parameters (fusion
     /// weights, time maps): keeps neighbouring future steps alike (model/README.md); 0 is off.
-    #[arg(long, default_value_t = LossConfig::default().horizon_smoothness)]
+    #[arg(long, default_value_t = LossConfig::default().horizon_smoothness, value_parser = non_negative)]
     pub horizon_smoothness: f32,
     /// Weight of the intention cross-entropy (alpha of eq. 36; the paper's is 0.2). When few
     /// future steps are lane changes, a small weight lets the classifier settle on keep-lane.
-    #[arg(long, default_value_t = LossConfig::default().alpha)]
+    #[arg(long, default_value_t = LossConfig::default().alpha, value_parser = non_negative)]
     pub intention_weight: f32,
     /// Weights of the lateral classes keep,left,right in the intention cross-entropy, e.g.
     /// 1,8,8 when lane changes are rare; the saved weights have them taken back out of the
@@ -90,11 +90,41 @@ pub struct ScheduleArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Use at most this many training samples (the first ones after a seeded shuffle).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     pub max_samples: Option<usize>,
     /// Train each epoch on a fresh seeded draw of this many training samples (subsampling).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     pub samples_per_epoch: Option<usize>,
+}
+
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err("give a whole number of at least 1".into()),
+    }
+}
+
+fn real<T: std::str::FromStr + Into<f64> + Copy>(
+    text: &str,
+    ok: impl Fn(f64) -> bool,
+    what: &str,
+) -> Result<T, String> {
+    match text.parse::<T>() {
+        Ok(v) if v.into().is_finite() && ok(v.into()) => Ok(v),
+        _ => Err(format!("give a finite number {what}")),
+    }
+}
+
+fn positive(text: &str) -> Result<f64, String> {
+    real(text, |v| v > 0.0, "above 0")
+}
+
+fn decay(text: &str) -> Result<f64, String> {
+    real(text, |v| v > 0.0 && v <= 1.0, "above 0 and at most 1")
+}
+
+fn non_negative(text: &str) -> Result<f32, String> {
+    real(text, |v| v >= 0.0, "of at least 0")
 }
 
 fn lateral_weights(text: &str) -> Result<[f32; 3], String> {

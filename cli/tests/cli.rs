@@ -119,3 +119,26 @@ fn simulate_interrupted_leaves_the_last_good_recording_and_says_so() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Training options a run cannot mean are refused before any work (NaN once trained to NaN
+/// weights and exited 0; --samples-per-epoch 0 saved untrained weights as the best).
+#[test]
+fn train_refuses_options_no_run_can_mean() {
+    let dir = std::env::temp_dir();
+    for (option, value, want) in [
+        ("--lr", "NaN", "give a finite number above 0"),
+        ("--lr", "-1", "give a finite number above 0"),
+        ("--lr-decay", "NaN", "above 0 and at most 1"),
+        ("--lr-decay", "1.5", "above 0 and at most 1"),
+        ("--clip", "-1", "give a finite number above 0"),
+        ("--horizon-smoothness", "-5", "of at least 0"),
+        ("--intention-weight", "inf", "of at least 0"),
+        ("--epochs", "0", "at least 1"),
+        ("--batch", "0", "at least 1"),
+        ("--samples-per-epoch", "0", "at least 1"),
+    ] {
+        let err =
+            fails(&["train", "--cache", "none.bin", "--out", "none", &format!("{option}={value}")], &dir);
+        assert!(err.contains(option) && err.contains(want), "{option} {value}: {err}");
+    }
+}
