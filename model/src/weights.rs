@@ -348,6 +348,11 @@ fn read_tensors(st: &SafeTensors) -> Result<HashMap<String, Tensor>> {
         }
         let data: Vec<f32> =
             view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        // A NaN in a weight answers every request with NaN, or hides where a lone-car check
+        // never looks (the future encoder), so a file with one is refused here.
+        if let Some(k) = data.iter().position(|v| !v.is_finite()) {
+            return werr(format!("tensor `{name}` holds {} at element {k}: weights must be finite", data[k]));
+        }
         out.insert(name, Tensor::from_vec(data, view.shape().to_vec(), &Device::Cpu)?);
     }
     Ok(out)

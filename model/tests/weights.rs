@@ -135,6 +135,17 @@ fn load_rejects_mismatches_by_name() -> TestResult {
     assert!(weights_error(&future).contains("format_version"));
 
     assert!(weights_error(b"garbage").contains("safetensors"));
+
+    let future_encoder = "future_encoder.time_map.weight";
+    for bad in [f32::NAN, f32::INFINITY] {
+        let poisoned = rewrite(&good, |ts, _| {
+            if let Some(t) = ts.iter_mut().find(|t| t.0 == future_encoder) {
+                t.2[12..16].copy_from_slice(&bad.to_le_bytes());
+            }
+        })?;
+        let m = weights_error(&poisoned);
+        assert!(m.contains(future_encoder) && m.contains("at element 3: weights must be finite"), "{m}");
+    }
     Ok(())
 }
 
