@@ -116,15 +116,28 @@ fn config_from(args: &Args) -> anyhow::Result<DaemonConfig> {
             *field = flag;
         }
     }
-    c.check()?;
+    let origin = || match &args.config {
+        Some(path) => format!("config file {} (with the command line's options)", path.display()),
+        None => "command-line options".to_string(),
+    };
+    c.check().with_context(origin)?;
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     if c.compute_threads > cpus {
-        anyhow::bail!(
+        return Err(anyhow::anyhow!(
             "compute_threads {} exceeds the {cpus} CPUs of this machine: give 1 to {cpus} (at most 2)",
             c.compute_threads
-        );
+        ))
+        .with_context(origin);
     }
     Ok(c)
+}
+
+/// What `weights` names, for the error when it does not load.
+fn loading(weights: Option<&std::path::Path>) -> String {
+    match weights {
+        Some(path) => format!("loading weights file {}", path.display()),
+        None => "loading the embedded weights".to_string(),
+    }
 }
 
 /// The flags are `Option`s so that a TOML file can set them too, which hides their defaults
@@ -176,7 +189,8 @@ pub fn main() -> std::process::ExitCode {
 
 /// `lanecastd --version`: what would serve, without serving.
 fn print_version(weights: Option<&std::path::Path>) -> anyhow::Result<()> {
-    let (model, source, model_version) = crate::engine::load_model(weights).context("loading the model")?;
+    let (model, source, model_version) =
+        crate::engine::load_model(weights).with_context(|| loading(weights))?;
     println!("lanecastd {} (protocol {})", env!("CARGO_PKG_VERSION"), lanecast_schema::PROTOCOL_VERSION);
     println!("model version {model_version:016x} ({source})");
     println!("config hash {:016x}", model.config().config_hash());
@@ -212,7 +226,8 @@ fn serve() -> anyhow::Result<()> {
         compute_threads: config.compute_threads.max(1),
         worker_cpu: config.worker_cpu,
     };
-    let engine = Engine::load_with(config.weights.as_deref(), &opts).context("loading the model")?;
+    let engine = Engine::load_with(config.weights.as_deref(), &opts)
+        .with_context(|| loading(config.weights.as_deref()))?;
     let cfg = engine.config();
     let summary = format!(
         "model {} (version {:016x}, config {:016x}: T={} F={} dt={}s, {} kernels)",

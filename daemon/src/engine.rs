@@ -55,6 +55,10 @@ pub struct Engine {
     limits: ModelLimits,
     /// The answers of the last [`Engine::predict_batch`] (`max_batch` preallocated).
     out: Vec<Prediction>,
+    /// Row of `out` of each staged group of the chunk in flight.
+    rows: Vec<usize>,
+    /// The first group the network refused since [`Engine::take_refused`]: target id, why.
+    refused: Option<(u64, String)>,
 }
 
 impl std::fmt::Debug for Engine {
@@ -114,11 +118,18 @@ impl Engine {
         };
         let config_hash = cfg.config_hash();
         let out = vec![Prediction::default(); opts.max_batch];
-        Ok(Self { session, source, model_version, config_hash, limits, out })
+        let rows = vec![0; opts.max_batch];
+        Ok(Self { session, source, model_version, config_hash, limits, out, rows, refused: None })
     }
 
     pub fn limits(&self) -> ModelLimits {
         self.limits
+    }
+
+    /// The first group since the last call that passed validation but not the network's own
+    /// input checks (answered `Internal`, alone): its target id and the reason, for the log.
+    pub fn take_refused(&mut self) -> Option<(u64, String)> {
+        self.refused.take()
     }
 
     pub fn model_version(&self) -> u64 {
@@ -142,8 +153,8 @@ impl Engine {
         self.session.network().isa()
     }
 
-    /// One forward pass over a plausible synthetic group (a car at 25 m/s, alone), which must
-    /// be answered `Ok`: at start it warms the engine up (its first batch is several times
+    /// One forward pass over a plausible synthetic group (a car at 25 m/s with every neighbour
+    /// slot filled), which must be answered `Ok`: at start it warms the engine up (its first batch is several times
     /// slower than the next), at a reload it proves the new weights answer finite outputs.
     pub fn self_check(&mut self) -> Result<(), EngineError> {
         let group = synthetic_group(self.limits);
@@ -168,38 +179,58 @@ impl Engine {
         let n = groups.len();
         if self.out.len() < n {
             self.out.resize(n, Prediction::default());
+            self.rows.resize(n, 0);
         }
         let (max, t_hist, dt) = (self.session.max_batch(), self.limits.history_steps, self.config().dt);
         let mut groups = groups;
         let mut done = 0;
         while done < n {
             let chunk = max.min(n - done);
+            // Groups the network refuses are answered alone; the others are staged densely.
+            let mut staged = 0;
             for (i, group) in groups.by_ref().take(chunk).enumerate() {
-                stage_group(&mut self.session.stage(i)?, group, t_hist)?;
-                set_identity(&mut self.out[done + i], group, self.model_version);
-            }
-            self.session.run(chunk)?;
-            for i in 0..chunk {
                 let out = &mut self.out[done + i];
-                match self.session.output(i) {
+                set_identity(out, group, self.model_version);
+                let staging = stage_group(&mut self.session.stage(staged)?, group, t_hist);
+                match staging.and_then(|()| self.session.check_staged(staged)) {
+                    Ok(()) => {
+                        self.rows[staged] = done + i;
+                        staged += 1;
+                    }
+                    Err(e) => {
+                        *out = internal(out, self.model_version);
+                        if self.refused.is_none() {
+                            self.refused = Some((group.target_id, e.to_string()));
+                        }
+                    }
+                }
+            }
+            self.session.run(staged)?;
+            for s in 0..staged {
+                let out = &mut self.out[self.rows[s]];
+                match self.session.output(s) {
                     Some(answer) => fill_prediction(out, &answer, dt),
                     None => out.status = Status::Internal as u32,
                 }
                 if !out.is_finite() {
-                    let (stream_id, target_id, sequence) = (out.stream_id, out.target_id, out.sequence);
-                    *out = Prediction {
-                        stream_id,
-                        target_id,
-                        sequence,
-                        model_version: self.model_version,
-                        status: Status::Internal as u32,
-                        ..Prediction::default()
-                    };
+                    *out = internal(out, self.model_version);
                 }
             }
             done += chunk;
         }
         Ok(&self.out[..n])
+    }
+}
+
+/// An `Internal` answer with the identity of `out`, every output zeroed.
+fn internal(out: &Prediction, model_version: u64) -> Prediction {
+    Prediction {
+        stream_id: out.stream_id,
+        target_id: out.target_id,
+        sequence: out.sequence,
+        model_version,
+        status: Status::Internal as u32,
+        ..Prediction::default()
     }
 }
 
@@ -260,8 +291,12 @@ pub fn stage_group(
     }
 }
 
-/// A lone car at 25 m/s for `limits.history_steps` steps: the group of [`Engine::self_check`].
+/// A car at 25 m/s in the middle of three lanes with a vehicle in every slot of the grid (one
+/// a truck), for `limits.history_steps` steps: the group of [`Engine::self_check`]. Every slot
+/// filled, so the check runs every part of the network (a lone car never reaches the future
+/// encoder's neighbour terms).
 fn synthetic_group(limits: ModelLimits) -> VehicleGroup {
+    use lanecast_schema::{slot, VehicleClass, VehicleState};
     let steps = limits.history_steps.min(lanecast_schema::T_MAX);
     let mut group = VehicleGroup {
         target_id: 1,
@@ -271,16 +306,16 @@ fn synthetic_group(limits: ModelLimits) -> VehicleGroup {
     };
     let dt = limits.sample_period_ns as f32 * 1e-9;
     for step in 0..steps {
-        let x = 25.0 * dt * step as f32;
-        group.states[step][0] = lanecast_schema::VehicleState::new(
-            [x, 0.0],
-            [25.0, 0.0],
-            4.6,
-            1.8,
-            lanecast_schema::VehicleClass::Car,
-        );
+        let t = dt * step as f32;
+        for (node, &(lane, order)) in slot::GRID.iter().enumerate() {
+            let speed = 25.0 + f32::from(lane);
+            let (x, y) = (30.0 * f32::from(order) + speed * t, -3.6 * f32::from(lane));
+            let class = if node == slot::RIGHT { VehicleClass::Truck } else { VehicleClass::Car };
+            group.states[step][node] = VehicleState::new([x, y], [speed, 0.0], 4.6, 1.8, class);
+        }
         group.timestamps_ns[step] = (step as u64 + 1) * limits.sample_period_ns;
     }
+    group.node_ids = std::array::from_fn(|i| 1 + i as u64);
     group
 }
 

@@ -9,6 +9,7 @@
 //! One thread, one node (iceoryx2 ports are not `Send`); nothing on this path allocates after
 //! warm-up apart from the marked calls in [`crate::alloc_audit`].
 
+use anyhow::Context;
 use std::time::{Duration, Instant};
 
 use iceoryx2_bb_posix::signal::SignalHandler;
@@ -98,9 +99,8 @@ impl Server {
         let wait = config.wait_strategy()?;
         let iox = iceoryx2_config(config.iceoryx2_config.as_deref())?;
         // Before the server port exists: clients that connect at once are answered at once.
-        if let Err(e) = engine.self_check() {
-            tracing::warn!("warm-up forward pass failed: {e}");
-        }
+        // Weights that fail it would answer every request internal: refused, as a reload does.
+        engine.self_check().context("the weights fail the start-up self-check")?;
         let ports = Ports::open(&config, &iox)?;
         let record = DaemonStatus {
             protocol_version: PROTOCOL_VERSION,
@@ -341,6 +341,11 @@ impl Server {
             };
             held.undecided -= 1;
             self.stats.count(status, 1);
+        }
+        if let Some((target, why)) = self.engine.take_refused() {
+            self.warnings.model.warn(|| {
+                format!("a group of target {target} passed validation but not the network's checks; it alone is answered internal: {why}")
+            });
         }
     }
 

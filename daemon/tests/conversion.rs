@@ -123,3 +123,32 @@ proptest! {
         })?;
     }
 }
+
+/// A group the network's own checks refuse (here one that skipped validation: finite
+/// coordinates whose re-centring overflows) is answered `internal` alone; the other groups of
+/// its batch are answered `ok` (it once failed the whole batch, other clients' groups with it).
+#[test]
+fn a_refused_group_fails_alone() {
+    let mut engine = Engine::load(None).unwrap();
+    let plain = (
+        vec![Node { present: true, pos: (0.0, 0.0), vel: (30.0, 0.0), class: 0, size: (4.5, 1.8) }; N_NODES],
+        1.0,
+        16,
+        None,
+    );
+    let good = group(&plain);
+    let mut poison = good;
+    poison.target_id = 99;
+    poison.states[0][0].position[0] = -3e38;
+    poison.states[15][0].position[0] = 3e38;
+    assert!(poison.validate(&engine.limits()).is_err(), "validation stops it before the engine");
+    let batch = [&good, &poison, &good, &good];
+    let answers = engine.predict_batch(batch.into_iter()).unwrap();
+    let statuses: Vec<_> = answers.iter().map(|p| p.status()).collect();
+    assert_eq!(statuses, [Some(Status::Ok), Some(Status::Internal), Some(Status::Ok), Some(Status::Ok)]);
+    assert_eq!(answers[1].target_id, 99);
+    assert!(answers.iter().all(|p| p.is_finite()));
+    let (target, why) = engine.take_refused().unwrap();
+    assert!(target == 99 && why.contains("non-finite position"), "{target}: {why}");
+    assert!(engine.take_refused().is_none());
+}

@@ -2,7 +2,8 @@
 //! weights file is replaced and reloaded 10 times (by SIGHUP and by `request_reload`, which
 //! `lanecast reload` wraps), alternating two weight files and a corrupt one. Every request is
 //! answered `Ok`, and every answer's model version is that of weights live while it was in
-//! flight; the corrupt file is refused and reported, the old model serving on.
+//! flight; the corrupt file is refused and reported, the old model serving on. Start-up refuses
+//! what a reload refuses (weights that fail the self-check, a bad config value), by name.
 #![allow(clippy::unwrap_used)]
 
 mod common;
@@ -42,21 +43,22 @@ fn perturbed(bytes: &[u8]) -> Vec<u8> {
     model.to_safetensors_bytes(&provenance).unwrap()
 }
 
-/// Weights that parse but answer NaN: every parameter replaced by NaN.
-fn poisoned(bytes: &[u8]) -> Vec<u8> {
+/// Every parameter mapped by `x -> a x + b`.
+fn affine(bytes: &[u8], a: f64, b: f64) -> Vec<u8> {
     let varmap = VarMap::new();
     let model = Gimtp::from_safetensors_bytes_trainable(bytes, &varmap).unwrap();
     {
         let vars = varmap.data().lock().unwrap();
         for var in vars.values() {
-            var.set(&var.affine(0.0, f64::NAN).unwrap()).unwrap();
+            var.set(&var.affine(a, b).unwrap()).unwrap();
         }
     }
     model.to_safetensors_bytes(&BTreeMap::new()).unwrap()
 }
 
-/// A reload's validation, in process: good weights load; weights that parse but answer NaN
-/// fail the self-check forward pass; a missing file is named.
+/// A reload's validation, in process: good weights load; NaN weights are refused by the
+/// loader; finite weights that answer infinities fail the self-check forward pass; a missing
+/// file is named.
 #[test]
 fn validation_refuses_weights_that_answer_nan() {
     let dir = std::env::temp_dir().join(unique_service("reload-validate"));
@@ -70,7 +72,10 @@ fn validation_refuses_weights_that_answer_nan() {
     };
     install(&path, &perturbed(lanecast_weights::DEFAULT_SAFETENSORS));
     assert!(load(&spec).is_ok());
-    install(&path, &poisoned(lanecast_weights::DEFAULT_SAFETENSORS));
+    install(&path, &affine(lanecast_weights::DEFAULT_SAFETENSORS, 0.0, f64::NAN));
+    let e = format!("{:#}", load(&spec).unwrap_err());
+    assert!(e.contains("weights must be finite"), "{e}");
+    install(&path, &affine(lanecast_weights::DEFAULT_SAFETENSORS, 1e30, 0.0));
     let e = format!("{:#}", load(&spec).unwrap_err());
     assert!(e.contains("self-check forward pass gave non-finite"), "{e}");
     std::fs::remove_file(&path).unwrap();
@@ -230,4 +235,51 @@ fn sighup_and_wait(daemon: &Daemon, swapped: u64, refused: u64) -> ReloadOutcome
         }
         assert!(start.elapsed() < OUTCOME_TIMEOUT, "no reload outcome after SIGHUP");
     }
+}
+
+/// At start the daemon refuses what a reload refuses, naming the file: it once served weights
+/// that failed the self-check (every request answered internal, the probe saying ready).
+#[test]
+fn start_refuses_weights_that_fail_the_self_check() {
+    let dir = std::env::temp_dir().join(unique_service("start-refuses"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("blown.safetensors");
+    install(&path, &affine(lanecast_weights::DEFAULT_SAFETENSORS, 1e30, 0.0));
+    let run = |weights: &Path| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_lanecastd"))
+            .args(["--service", &unique_service("start-refuses")])
+            .arg("--weights")
+            .arg(weights)
+            .env("RUST_LOG", "warn")
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "lanecastd served {}", weights.display());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let e = run(&path);
+    assert!(e.contains("self-check"), "{e}");
+    std::fs::write(&path, b"not weights").unwrap();
+    let e = run(&path);
+    assert!(e.contains("loading weights file") && e.contains("blown.safetensors"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A value the daemon cannot run with, from a config file, names the file.
+#[test]
+fn a_bad_value_in_the_config_file_names_the_file() {
+    let dir = std::env::temp_dir().join(unique_service("bad-config"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("c.toml");
+    std::fs::write(&path, "max_batch = 0\n").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lanecastd"))
+        .arg("--config")
+        .arg(&path)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && e.contains("c.toml") && e.contains("max_batch must be at least 1"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -440,6 +440,15 @@ impl Session {
         }
     }
 
+    /// Checks staged group `i` as [`Session::run`] will (known classes, finite positions and
+    /// velocities), so a caller can answer a group that fails alone instead of failing its batch.
+    pub fn check_staged(&self, i: usize) -> Result<()> {
+        if i >= self.max_batch {
+            return Err(EngineError::BatchTooLarge { got: i + 1, max: self.max_batch });
+        }
+        self.staged.validate(i)
+    }
+
     /// Runs the network on staged groups `0..n`; their answers are then [`Session::output`].
     pub fn run(&mut self, n: usize) -> Result<()> {
         self.run_inner(n, true)

@@ -74,7 +74,8 @@ enum lanecast_validation_error {
     LANECAST_INVALID_TARGET_MISSING = 10,   /* [step] */
     LANECAST_INVALID_TOO_FAR = 11,          /* [step, node], value = distance in m */
     LANECAST_INVALID_OVERRIDE_LENGTH = 12,  /* [got, want] */
-    LANECAST_INVALID_OVERRIDE = 13          /* [step]: not a probability distribution */
+    LANECAST_INVALID_OVERRIDE = 13,         /* [step]: not a probability distribution */
+    LANECAST_INVALID_TARGET_MOVED = 14      /* [step], value = distance in m from the target now */
 };
 
 /* Return codes of every function returning int32_t; lanecast_strerror(code) says the same,

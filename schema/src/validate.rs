@@ -45,6 +45,8 @@ pub enum ValidationError {
     TooFar { step: u32, node: u32, distance: f32 },
     #[error("intention override has {got} steps, the model predicts {want}")]
     OverrideLength { got: u32, want: u32 },
+    #[error("target {distance} m from its current position at history step {step}")]
+    TargetMoved { step: u32, distance: f32 },
     #[error("intention override at future step {step} is not a probability distribution")]
     BadOverride { step: u32 },
     #[error("unknown validation error code {code}")]
@@ -105,9 +107,17 @@ impl VehicleGroup {
         }
     }
 
+    /// Every present vehicle within [`MAX_DISTANCE_M`] of the target at its step, and the
+    /// target within it of where it is now: positions are then re-centred on the target's
+    /// current one without overflow, whatever their absolute size.
     fn check_distances(&self) -> Result<(), ValidationError> {
+        let [nx, ny] = self.steps().last().map_or([0.0; 2], |nodes| nodes[0].position);
         for (step, nodes) in self.steps().iter().enumerate() {
             let [tx, ty] = nodes[0].position;
+            let moved = (tx - nx).hypot(ty - ny);
+            if moved > MAX_DISTANCE_M {
+                return Err(ValidationError::TargetMoved { step: step as u32, distance: moved });
+            }
             for (node, state) in nodes.iter().enumerate().skip(1).filter(|(_, s)| s.is_present()) {
                 let distance = (state.position[0] - tx).hypot(state.position[1] - ty);
                 if distance > MAX_DISTANCE_M {
@@ -179,6 +189,7 @@ impl ValidationError {
             TooFar { step, node, distance } => (11, [step, node, 0], distance),
             OverrideLength { got, want } => (12, [got, want, 0], 0.0),
             BadOverride { step } => (13, [step, 0, 0], 0.0),
+            TargetMoved { step, distance } => (14, [step, 0, 0], distance),
             Unknown { code } => (code, [0; 3], 0.0),
         }
     }
@@ -200,6 +211,7 @@ impl ValidationError {
             11 => TooFar { step: d[0], node: d[1], distance: value },
             12 => OverrideLength { got: d[0], want: d[1] },
             13 => BadOverride { step: d[0] },
+            14 => TargetMoved { step: d[0], distance: value },
             code => Unknown { code },
         }
     }

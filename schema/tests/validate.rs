@@ -137,6 +137,23 @@ fn vehicle_too_far_from_the_target() {
     assert!(matches!(err(&g), ValidationError::TooFar { step: 9, node: 2, distance } if distance > 1000.0));
 }
 
+/// Each coordinate finite, but far apart: re-centring on the target would overflow to
+/// infinity (a forged group once failed the whole batch, other clients' groups with it).
+#[test]
+fn target_far_from_where_it_is_now() {
+    let mut g = highway_group();
+    g.states[0][slot::TARGET].position[0] = -3e38;
+    g.states[15][slot::TARGET].position[0] = 3e38;
+    assert!(matches!(err(&g), ValidationError::TargetMoved { step: 0, distance } if distance.is_infinite()));
+    let mut g = highway_group();
+    g.states[3][slot::TARGET].position[1] += 1200.0;
+    assert!(matches!(err(&g), ValidationError::TargetMoved { step: 3, distance } if distance > 1000.0));
+    let mut g = highway_group();
+    g.states[9][slot::PRECEDING].position[0] = 3e38;
+    g.states[9][slot::TARGET].position[0] = -3e38;
+    assert!(matches!(err(&g), ValidationError::TargetMoved { step: 9, .. }));
+}
+
 #[test]
 fn intention_override() {
     let mut g = highway_group();
@@ -171,6 +188,7 @@ fn errors_survive_the_wire() {
         ValidationError::TooFar { step: 2, node: 4, distance: 1234.5 },
         ValidationError::OverrideLength { got: 3, want: 25 },
         ValidationError::BadOverride { step: 11 },
+        ValidationError::TargetMoved { step: 3, distance: 1500.25 },
     ];
     for e in all {
         let mut p = Prediction::default();
