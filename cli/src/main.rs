@@ -62,6 +62,10 @@ enum Command {
 /// Errors are printed as anyhow prints them, less the backtrace that `RUST_BACKTRACE=1` would add
 /// to every ordinary failure (a bad file, an interrupted run): those are for the user, not a bug.
 fn main() -> std::process::ExitCode {
+    // Rust ignores SIGPIPE, so `lanecast predict | head` panicked in println! once the reader
+    // left; a command-line tool ends quietly instead, as every other one in a pipe does.
+    // SAFETY: restoring the default disposition of one signal before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let Err(e) = run(Cli::parse().command) else { return std::process::ExitCode::SUCCESS };
     eprintln!("Error: {e}");
     let causes: Vec<_> = e.chain().skip(1).collect();

@@ -142,3 +142,22 @@ fn train_refuses_options_no_run_can_mean() {
         assert!(err.contains(option) && err.contains(want), "{option} {value}: {err}");
     }
 }
+
+/// A reader that leaves early (`lanecast ... | head`) ends the command quietly: it once
+/// panicked in println! with exit code 101.
+#[test]
+fn a_closed_pipe_is_no_panic() {
+    let dir = std::env::temp_dir().join(format!("lanecast-cli-pipe-{}", std::process::id()));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lanecast"))
+        .args(["simulate", "--minutes", "0.1", "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() != Some(101) && !stderr.contains("panicked"), "{:?}: {stderr}", out.status);
+    let _ = std::fs::remove_dir_all(dir);
+}
