@@ -46,6 +46,19 @@ pub enum GroupJsonError {
     UnknownClass(String),
     #[error("the group has no target node")]
     NoTarget,
+    #[error("{field} = {value}: give a finite time of at least 0 s (seconds since any epoch)")]
+    BadTime { field: &'static str, value: f64 },
+}
+
+/// Seconds -> the wire's nanoseconds; a negative, non-finite or unrepresentable time is an
+/// error, not a saturating cast that reports something else later.
+fn nanos(field: &'static str, seconds: f64) -> Result<u64, GroupJsonError> {
+    let ns = (seconds * 1e9).round();
+    if ns.is_finite() && (0.0..u64::MAX as f64).contains(&ns) {
+        Ok(ns as u64)
+    } else {
+        Err(GroupJsonError::BadTime { field, value: seconds })
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -106,7 +119,7 @@ fn group_from_json(j: GroupJson) -> Result<VehicleGroup, GroupJsonError> {
         stream_id: j.stream_id,
         target_id: j.target_id,
         sequence: j.sequence,
-        sample_period_ns: (j.sample_period_s * 1e9).round() as u64,
+        sample_period_ns: nanos("sample_period_s", j.sample_period_s)?,
         n_steps: n_steps as u32,
         ..VehicleGroup::default()
     };
@@ -116,7 +129,7 @@ fn group_from_json(j: GroupJson) -> Result<VehicleGroup, GroupJsonError> {
         return Err(GroupJsonError::Timestamps { given: stamps.len(), steps: n_steps });
     }
     for (k, t) in stamps.iter().enumerate() {
-        g.timestamps_ns[k] = (t * 1e9).round() as u64;
+        g.timestamps_ns[k] = nanos("timestamps_s", *t)?;
     }
     let mut seen = [false; N_NODES];
     for node in &j.nodes {
@@ -242,5 +255,12 @@ mod tests {
         );
         let truck = bad_slot.replace("\"behind\"", "0").replace("\"id\":1,", "\"id\":1,\"class\":\"bus\",");
         assert!(parse_group(&truck).expect_err("class").to_string().contains("unknown class 'bus'"));
+        let target = bad_slot.replace("\"behind\"", "0");
+        let negative = target.replace("0.2", "-0.2");
+        let e = parse_group(&negative).expect_err("negative period").to_string();
+        assert_eq!(e, "sample_period_s = -0.2: give a finite time of at least 0 s (seconds since any epoch)");
+        let stamp = target.replace("\"nodes\"", "\"timestamps_s\":[-5],\"nodes\"");
+        let e = parse_group(&stamp).expect_err("negative stamp").to_string();
+        assert!(e.starts_with("timestamps_s = -5:"), "{e}");
     }
 }
