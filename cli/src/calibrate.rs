@@ -36,7 +36,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "fit the sigma scale on val (or train) samples, not on the test split"
     );
     let model = load_weights(args.weights.as_ref())?;
-    let samples = args.source.load(&args.split)?;
+    let samples = args.source.load(&args.split, model.config())?;
     anyhow::ensure!(!samples.is_empty(), "no {} samples in the given data", args.split);
     let fit = fit_sigma_scale(&model, &samples, 64, args.objective)?;
     let calibrated = model.with_sigma_scale(fit.scale as f32)?;

@@ -1,12 +1,14 @@
 //! `lanecast eval`: the paper's metrics and the suite's for a weights file, on one source of
 //! samples or (`--suite`) on every simulated test set plus the recorded data given.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use lanecast_data::{extract_samples, highd, ngsim, Recording, Sample, SampleCache, SampleConfig, Split};
-use lanecast_model::Gimtp;
+use lanecast_data::{
+    extract_samples, highd, ngsim, CacheHeader, Recording, Sample, SampleCache, SampleConfig, Split,
+};
+use lanecast_model::{Gimtp, GimtpConfig};
 use lanecast_train::suite::{run_suite, simulated_sets, EvalSet, SetSource};
 use lanecast_train::{evaluate, evaluate_recordings, EvalOptions};
 
@@ -62,7 +64,7 @@ impl ModelOnSamples {
     /// The model and the split's samples; an empty split is an error.
     pub fn load(&self) -> anyhow::Result<(Gimtp, Vec<Sample>)> {
         let model = load_weights(self.weights.as_ref())?;
-        let samples = self.source.load(&self.split)?;
+        let samples = self.source.load(&self.split, model.config())?;
         anyhow::ensure!(!samples.is_empty(), "no {} samples in the given data", self.split);
         Ok((model, samples))
     }
@@ -84,8 +86,8 @@ pub struct SampleSource {
 }
 
 impl SampleSource {
-    /// Every sample of the source whose split is `split` (or all).
-    pub fn load(&self, split: &str) -> anyhow::Result<Vec<Sample>> {
+    /// Every sample of the source whose split is `split` (or all), for a model of `model`.
+    pub fn load(&self, split: &str, model: &GimtpConfig) -> anyhow::Result<Vec<Sample>> {
         let keep = parse_split(split)?;
         let cfg = SampleConfig::default();
         let recordings = match (&self.highd, &self.ngsim, &self.cache) {
@@ -93,6 +95,7 @@ impl SampleSource {
             (_, Some(file), _) => ngsim::read_file(file, cfg.dt)?,
             (_, _, Some(path)) => {
                 let cache = SampleCache::read(path).with_context(|| format!("reading {}", path.display()))?;
+                check_cache_fits(&cache.header, model, path)?;
                 return Ok(cache.samples.into_iter().filter(|s| keep.is_none_or(|k| s.split == k)).collect());
             }
             _ => anyhow::bail!("give --highd DIR, --ngsim FILE or --cache FILE"),
@@ -100,6 +103,26 @@ impl SampleSource {
         let samples = recordings.iter().flat_map(|rec| extract_samples(rec, &cfg));
         Ok(samples.filter(|s| keep.is_none_or(|k| s.split == k)).collect())
     }
+}
+
+/// A cache made for another horizon or rate is refused by name before any sample is fed to
+/// the model (its samples would fail one by one, without the file's name).
+pub fn check_cache_fits(header: &CacheHeader, cfg: &GimtpConfig, path: &Path) -> anyhow::Result<()> {
+    let fits = header.history as usize == cfg.t_hist
+        && header.future as usize == cfg.f_fut
+        && (header.dt - cfg.dt).abs() <= 1e-6 * cfg.dt;
+    anyhow::ensure!(
+        fits,
+        "{}: its samples have {} history and {} future steps of {} s, the model needs {} and {} of {} s",
+        path.display(),
+        header.history,
+        header.future,
+        header.dt,
+        cfg.t_hist,
+        cfg.f_fut,
+        cfg.dt
+    );
+    Ok(())
 }
 
 fn parse_split(split: &str) -> anyhow::Result<Option<Split>> {
@@ -135,6 +158,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         ([], [file], None) => recordings_report(&model, ngsim::read_file(file, cfg.dt)?, keep, &opts)?,
         ([], [], Some(path)) => {
             let cache = SampleCache::read(path).with_context(|| format!("reading {}", path.display()))?;
+            check_cache_fits(&cache.header, model.config(), path)?;
             let samples: Vec<Sample> =
                 cache.samples.into_iter().filter(|s| keep.is_none_or(|k| s.split == k)).collect();
             anyhow::ensure!(!samples.is_empty(), "no {} samples in {}", args.split, path.display());

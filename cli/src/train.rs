@@ -165,6 +165,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let reading = || format!("reading {}", args.cache.display());
     let cache = MappedCache::open(&args.cache).with_context(reading)?;
     let cfg = args.model.config()?;
+    crate::eval::check_cache_fits(&cache.header(), &cfg, &args.cache)?;
     let (train_set, val) = split_mapped(&cache, &args.schedule).with_context(reading)?;
     println!(
         "{} training and {} validation samples; {} preset",

@@ -161,3 +161,28 @@ fn a_closed_pipe_is_no_panic() {
     assert!(out.status.code() != Some(101) && !stderr.contains("panicked"), "{:?}: {stderr}", out.status);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A cache made for another history length is refused by name before evaluation or training
+/// (its samples used to fail one by one, without the file's name).
+#[test]
+fn a_cache_for_another_horizon_is_refused_by_name() {
+    let dir = std::env::temp_dir().join(format!("lanecast-cli-horizon-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    lanecast(["simulate", "--minutes", "0.5", "--seed", "3", "--out", "rec"], Some(&dir));
+    let cfg = lanecast_data::SampleConfig { history: 8, ..lanecast_data::SampleConfig::default() };
+    let recs = lanecast_data::highd::read_dir(&dir.join("rec"), cfg.dt).expect("read");
+    let mut w = lanecast_data::CacheWriter::create(&dir.join("t8.bin"), &cfg).expect("create");
+    recs.iter().flat_map(|r| lanecast_data::extract_samples(r, &cfg)).for_each(|s| w.push(&s).expect("push"));
+    assert!(w.finish().expect("finish").count > 0);
+    let want = "t8.bin: its samples have 8 history and 25 future steps of 0.2 s, the model needs 16 and 25";
+    for args in [
+        &["eval", "--cache", "t8.bin", "--split", "all"][..],
+        &["calibrate", "--cache", "t8.bin", "--split", "all", "--out", "x.safetensors"],
+        &["train", "--cache", "t8.bin", "--out", "x", "--epochs", "1"],
+    ] {
+        let err = fails(args, &dir);
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
