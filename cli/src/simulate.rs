@@ -59,6 +59,13 @@ pub struct Args {
 impl Args {
     fn configs(&self) -> anyhow::Result<Vec<SimConfig>> {
         anyhow::ensure!(self.recordings > 0, "--recordings 0: simulate at least one recording");
+        anyhow::ensure!(
+            self.recording.checked_add(self.recordings - 1).is_some(),
+            "--recording {} with --recordings {}: the ids would pass {}",
+            self.recording,
+            self.recordings,
+            u32::MAX
+        );
         let profile = match &self.profile {
             Some(name) => Some(Profile::from_name(name).with_context(|| {
                 let names: Vec<&str> = Profile::ALL.iter().map(|p| p.name()).collect();
@@ -75,7 +82,7 @@ impl Args {
             };
         let configs = (0..self.recordings)
             .map(|k| {
-                let (seed, recording) = (self.seed + u64::from(k), self.recording + k);
+                let (seed, recording) = (self.seed.wrapping_add(u64::from(k)), self.recording + k);
                 let mut cfg = match profile {
                     Some(p) => p.draw(seed, recording),
                     None => SimConfig { seed, recording, ..SimConfig::default() },

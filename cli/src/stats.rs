@@ -13,7 +13,7 @@ pub struct Args {
     #[arg(long, default_value = lanecast_schema::DEFAULT_SERVICE)]
     service: String,
     /// How long to wait for a status record, in milliseconds (the daemon publishes twice a second).
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..))]
     timeout_ms: u64,
     /// Print the record as one JSON object (the same numbers; times in ns).
     #[arg(long)]
@@ -84,7 +84,7 @@ pub struct ProbeArgs {
     #[arg(long, default_value = lanecast_schema::DEFAULT_SERVICE)]
     service: String,
     /// How long a live daemon may take to answer, in milliseconds (it publishes twice a second).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
     timeout_ms: u64,
 }
 

@@ -186,3 +186,12 @@ fn a_cache_for_another_horizon_is_refused_by_name() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn counts_that_would_wrap_are_refused() {
+    let dir = std::env::temp_dir();
+    let err = fails(&["simulate", "--out", "x", "--recording", "4294967295", "--recordings", "2"], &dir);
+    assert!(err.contains("the ids would pass 4294967295"), "{err}");
+    let err = fails(&["probe", "--service", "lctest-none", "--timeout-ms", "0"], &dir);
+    assert!(err.contains("--timeout-ms"), "{err}");
+}
