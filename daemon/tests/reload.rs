@@ -257,10 +257,7 @@ fn start_refuses_weights_that_fail_the_self_check() {
         String::from_utf8_lossy(&out.stderr).to_string()
     };
     let e = run(&path);
-    assert!(e.contains("self-check"), "{e}");
-    std::fs::write(&path, b"not weights").unwrap();
-    let e = run(&path);
-    assert!(e.contains("loading weights file") && e.contains("blown.safetensors"), "{e}");
+    assert!(e.contains("self-check") && e.contains("blown.safetensors"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -206,7 +206,7 @@ fn sigterm_shuts_down_cleanly() {
     assert_eq!(predict_eventually(&mut client, &[sample_group(1, 0, 0)])[0].status(), Some(Status::Ok));
 }
 
-/// A bad weights file stops start-up with the model crate's message.
+/// A bad weights file stops start-up with the model crate's message, naming the file.
 #[test]
 fn bad_weights_file_stops_startup() {
     let path = std::env::temp_dir().join(format!("lanecast-bad-{}.safetensors", std::process::id()));
@@ -219,7 +219,8 @@ fn bad_weights_file_stops_startup() {
     let _ = std::fs::remove_file(&path);
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("loading the model") && stderr.contains("weights"), "stderr: {stderr}");
+    let named = format!("loading weights file {}", path.display());
+    assert!(stderr.contains(&named) && stderr.contains("not a safetensors file"), "stderr: {stderr}");
 }
 
 /// `--version` names the crate, the protocol, and the model version and config hash of the
@@ -248,5 +249,5 @@ fn version_names_the_model() {
     let (ok, _, stderr) = version(&["--weights", path.to_str().unwrap()]);
     let _ = std::fs::remove_file(&path);
     assert!(!ok, "a bad weights file fails --version too");
-    assert!(String::from_utf8_lossy(&stderr).contains("loading the model"));
+    assert!(String::from_utf8_lossy(&stderr).contains(&format!("loading weights file {}", path.display())));
 }
