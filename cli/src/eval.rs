@@ -40,7 +40,7 @@ pub struct Args {
     #[arg(long, value_delimiter = ',')]
     pub sets: Vec<String>,
     /// Worker threads predicting in parallel (candle itself runs single-threaded in each).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::thread_count)]
     pub threads: usize,
     /// Print JSON (keys in the README) instead of the table.
     #[arg(long)]

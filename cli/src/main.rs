@@ -59,6 +59,18 @@ enum Command {
     TrafficStats(traffic_stats::Args),
 }
 
+/// Most threads a `--jobs` or `--threads` option takes: past the cores of any machine this runs
+/// on (100,000 used to spend minutes starting threads).
+const MAX_THREADS: usize = 256;
+
+/// A `--jobs` or `--threads` value: 1 to [`MAX_THREADS`].
+pub(crate) fn thread_count(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!("give 1 to {MAX_THREADS} threads")),
+    }
+}
+
 /// Errors are printed as anyhow prints them, less the backtrace that `RUST_BACKTRACE=1` would add
 /// to every ordinary failure (a bad file, an interrupted run): those are for the user, not a bug.
 fn main() -> std::process::ExitCode {

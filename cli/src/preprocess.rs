@@ -26,7 +26,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1.0)]
     keep: f64,
     /// Recordings processed in parallel (default: every core).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::thread_count)]
     jobs: Option<usize>,
 }
 

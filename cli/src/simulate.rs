@@ -33,7 +33,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     recording: u32,
     /// Recordings simulated in parallel (default: every core).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::thread_count)]
     jobs: Option<usize>,
     /// Sensor errors instead of the scene's: drone, ngsim, onboard or exact.
     #[arg(long)]

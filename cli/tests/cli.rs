@@ -194,4 +194,10 @@ fn counts_that_would_wrap_are_refused() {
     assert!(err.contains("the ids would pass 4294967295"), "{err}");
     let err = fails(&["probe", "--service", "lctest-none", "--timeout-ms", "0"], &dir);
     assert!(err.contains("--timeout-ms"), "{err}");
+    for args in
+        [&["preprocess", "--highd", "x", "--out", "y", "--jobs", "100000"][..], &["eval", "--threads", "0"]]
+    {
+        let err = fails(args, &dir);
+        assert!(err.contains("give 1 to 256 threads"), "{args:?}: {err}");
+    }
 }

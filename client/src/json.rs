@@ -111,7 +111,8 @@ pub fn group_from_value(value: Value) -> Result<VehicleGroup, GroupJsonError> {
 }
 
 fn group_from_json(j: GroupJson) -> Result<VehicleGroup, GroupJsonError> {
-    let n_steps = j.nodes.first().map_or(0, |n| n.states.len());
+    let Some(first) = j.nodes.first() else { return Err(GroupJsonError::NoTarget) };
+    let n_steps = first.states.len();
     if n_steps == 0 || n_steps > T_MAX {
         return Err(GroupJsonError::Steps(n_steps));
     }
@@ -255,6 +256,8 @@ mod tests {
         );
         let truck = bad_slot.replace("\"behind\"", "0").replace("\"id\":1,", "\"id\":1,\"class\":\"bus\",");
         assert!(parse_group(&truck).expect_err("class").to_string().contains("unknown class 'bus'"));
+        let empty = r#"{"target_id":1,"sample_period_s":0.2,"nodes":[]}"#;
+        assert_eq!(parse_group(empty).expect_err("no nodes").to_string(), "the group has no target node");
         let target = bad_slot.replace("\"behind\"", "0");
         let negative = target.replace("0.2", "-0.2");
         let e = parse_group(&negative).expect_err("negative period").to_string();

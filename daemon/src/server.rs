@@ -100,7 +100,9 @@ impl Server {
         let iox = iceoryx2_config(config.iceoryx2_config.as_deref())?;
         // Before the server port exists: clients that connect at once are answered at once.
         // Weights that fail it would answer every request internal: refused, as a reload does.
-        engine.self_check().with_context(|| format!("the start-up self-check failed on {}", engine.source()))?;
+        engine
+            .self_check()
+            .with_context(|| format!("the start-up self-check failed on {}", engine.source()))?;
         let ports = Ports::open(&config, &iox)?;
         let record = DaemonStatus {
             protocol_version: PROTOCOL_VERSION,
