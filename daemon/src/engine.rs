@@ -55,7 +55,8 @@ pub struct Engine {
     limits: ModelLimits,
     /// The answers of the last [`Engine::predict_batch`] (`max_batch` preallocated).
     out: Vec<Prediction>,
-    /// Row of `out` of each staged group of the chunk in flight.
+    /// Row of `out` of each staged group of the chunk in flight (`max_batch` long: a chunk
+    /// stages at most that many).
     rows: Vec<usize>,
     /// The first group the network refused since [`Engine::take_refused`]: target id, why.
     refused: Option<(u64, String)>,
@@ -154,8 +155,9 @@ impl Engine {
     }
 
     /// One forward pass over a plausible synthetic group (a car at 25 m/s with every neighbour
-    /// slot filled), which must be answered `Ok`: at start it warms the engine up (its first batch is several times
-    /// slower than the next), at a reload it proves the new weights answer finite outputs.
+    /// slot filled), which must be answered `Ok`: at start it warms the engine up (its first
+    /// batch is several times slower than the next), at a reload it proves the new weights
+    /// answer finite outputs.
     pub fn self_check(&mut self) -> Result<(), EngineError> {
         let group = synthetic_group(self.limits);
         let answer = self.predict_batch(std::iter::once(&group))?[0];
@@ -179,7 +181,6 @@ impl Engine {
         let n = groups.len();
         if self.out.len() < n {
             self.out.resize(n, Prediction::default());
-            self.rows.resize(n, 0);
         }
         let (max, t_hist, dt) = (self.session.max_batch(), self.limits.history_steps, self.config().dt);
         let mut groups = groups;

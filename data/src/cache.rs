@@ -139,9 +139,7 @@ impl CacheWriter {
     }
 
     /// Writes the final count and checksum, syncs and renames the file into place; returns
-    /// the header.
-    /// Completes the header and renames the file into place; on failure the partial file is
-    /// removed, so a failed run leaves nothing behind.
+    /// the header. On failure the partial file is removed, so a failed run leaves nothing behind.
     pub fn finish(mut self) -> Result<CacheHeader, DataError> {
         let partial = self.partial.clone();
         self.header.checksum = self.crc.clone().finalize();
