@@ -391,8 +391,8 @@ impl Client {
         let max = self.config.max_groups_per_request;
         if n_groups == 0 || n_groups > max {
             return Err(ClientError::BadRequest(format!(
-                "{n_groups} groups in one request; this client allows 1 to {max} \
-                 (ClientConfig::max_groups_per_request)"
+                "{n_groups} groups in one request; this client allows 1 to {max} (its max groups per \
+                 request: ClientConfig::max_groups_per_request, lanecast_connect's max_groups)"
             )));
         }
         let ticket = self.next_ticket;

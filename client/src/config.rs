@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use crate::protocol::{WaitStrategy, DEFAULT_SERVICE};
 
-/// Builder-style configuration of a [`Client`].
+/// Builder-style configuration of a [`Client`](crate::Client).
 ///
 /// ```no_run
 /// use lanecast_client::{Client, ClientConfig, WaitStrategy};
@@ -60,7 +60,7 @@ impl ClientConfig {
         self
     }
 
-    /// How [`Client::predict`] waits for its response.
+    /// How [`Client::predict`](crate::Client::predict) waits for its response.
     pub fn wait_strategy(mut self, wait: WaitStrategy) -> Self {
         self.wait = wait;
         self

@@ -183,8 +183,12 @@ impl DaemonConfig {
             );
         }
         // Group slots are indexed with u16 in the queue.
-        if self.max_queue_groups > usize::from(u16::MAX) {
-            anyhow::bail!("max_queue_groups {} exceeds {}", self.max_queue_groups, u16::MAX);
+        if self.max_queue_groups > lanecast_schema::MAX_QUEUE_GROUPS {
+            anyhow::bail!(
+                "max_queue_groups {} exceeds {}",
+                self.max_queue_groups,
+                lanecast_schema::MAX_QUEUE_GROUPS
+            );
         }
         if self.max_nodes() <= self.max_clients {
             anyhow::bail!(

@@ -1,5 +1,5 @@
 /* lanecast.h: C ABI of lanecast-client (hand-written; mirrors lanecast-schema's #[repr(C)]
- * wire types, protocol version 2). Valid C99, C11 and later, and C++11 to C++23.
+ * wire types, protocol version 4). Valid C99, C11 and later, and C++11 to C++23.
  *
  * Link: `pkg-config --cflags --libs lanecast` or CMake `find_package(lanecast)` with the
  * targets lanecast::lanecast (liblanecast.so) and lanecast::lanecast_static (liblanecast.a,
@@ -211,8 +211,9 @@ LANECAST_STATIC_ASSERT(offsetof(lanecast_daemon_status, overload_episodes) == 48
 
 typedef struct lanecast_client lanecast_client;
 
-/* Connects to the daemon serving `service` (NULL: "lanecast"); max_groups bounds the groups
- * per request (0: 64). NULL on failure: see lanecast_last_error(). */
+/* Connects to the daemon serving `service` (NULL: "lanecast"; an empty name is
+ * LANECAST_E_ARGUMENT); max_groups bounds the groups per request (0: 64; above 65535, which no
+ * daemon serves, LANECAST_E_ARGUMENT). NULL on failure: see lanecast_last_error(). */
 lanecast_client *lanecast_connect(const char *service, uint32_t max_groups);
 
 /* Sends n groups and waits up to timeout_ns; copies n predictions to out. Reconnects by itself
@@ -220,6 +221,7 @@ lanecast_client *lanecast_connect(const char *service, uint32_t max_groups);
 int32_t lanecast_predict(lanecast_client *client, const lanecast_vehicle_group *groups, size_t n,
                          lanecast_prediction *out, uint64_t timeout_ns);
 
+/* Disconnects and frees a client (NULL is ignored). Once per client, on its own thread. */
 void lanecast_free(lanecast_client *client);
 
 /* The readiness probe: waits up to timeout_ns for a status record of the daemon serving
@@ -228,7 +230,8 @@ void lanecast_free(lanecast_client *client);
  * not answer (hung or stopped). The daemon publishes twice a second: give it 1 s or more. */
 int32_t lanecast_probe(const char *service, uint64_t timeout_ns, lanecast_daemon_status *out);
 
-/* Message of the last failure on this thread; never NULL. */
+/* Message of the last failure on this thread; never NULL. It stays valid until the next
+ * failing call on this thread: copy it to keep it. */
 const char *lanecast_last_error(void);
 
 /* LANECAST_E_* code of the last failure on this thread (for lanecast_connect's NULL). */
@@ -239,7 +242,8 @@ const char *lanecast_strerror(int32_t code);
 
 /* Why a prediction is not ok ("Ok" when it is; "invalid: non-finite number at step 3, node 0"
  * for an invalid group), written NUL-terminated into buf (len bytes). Returns the message
- * length like snprintf: a result >= len means the message was cut. */
+ * length like snprintf: a result >= len means the message was cut. A NULL p writes "" and
+ * returns 0, with LANECAST_E_ARGUMENT as the last error. */
 size_t lanecast_prediction_error(const lanecast_prediction *p, char *buf, size_t len);
 
 size_t lanecast_sizeof_vehicle_group(void);

@@ -71,6 +71,13 @@ template <class T> class Span {
 #endif
 
 namespace detail {
+/* The service name as a C string; a name with a NUL byte inside would be cut there. */
+inline const char *c_name(const std::string &service) {
+    if (service.find('\0') != std::string::npos)
+        throw Error(LANECAST_E_ARGUMENT, "service name contains a NUL byte");
+    return service.c_str();
+}
+
 inline void check(int32_t code) {
     if (code != LANECAST_OK) throw Error(code, lanecast_last_error());
 }
@@ -95,7 +102,7 @@ inline std::string prediction_error(const Prediction &p) {
 inline DaemonStatus probe(const std::string &service = "lanecast",
                                   std::chrono::nanoseconds timeout = std::chrono::seconds(2)) {
     DaemonStatus status{};
-    detail::check(lanecast_probe(service.c_str(), detail::nanos(timeout), &status));
+    detail::check(lanecast_probe(detail::c_name(service), detail::nanos(timeout), &status));
     return status;
 }
 
@@ -104,7 +111,7 @@ class Client {
   public:
     /* max_groups: most groups per request (0: the library's default, 64). */
     explicit Client(const std::string &service = "lanecast", std::uint32_t max_groups = 0)
-        : handle_(lanecast_connect(service.c_str(), max_groups)) {
+        : handle_(lanecast_connect(detail::c_name(service), max_groups)) {
         if (handle_ == nullptr) throw Error(lanecast_last_error_code(), lanecast_last_error());
     }
     ~Client() { lanecast_free(handle_); }
@@ -116,7 +123,9 @@ class Client {
         return *this;
     }
 
-    /* Predicts groups into out (same length); returns a LANECAST_* code, never throws. */
+    /* Predicts groups into out (same length); returns a LANECAST_* code, never throws. Out and
+     * groups of different lengths return LANECAST_E_ARGUMENT before the library is called, so
+     * lanecast_last_error() is not updated for them. */
     int32_t try_predict(Span<const VehicleGroup> groups, Span<Prediction> out,
                         std::chrono::nanoseconds timeout) noexcept {
         if (out.size() != groups.size()) return LANECAST_E_ARGUMENT;

@@ -18,7 +18,7 @@ use std::sync::Once;
 use std::time::Duration;
 
 use ::lanecast_client::{read_status, Client, ClientConfig, ClientError, DaemonStatus};
-use lanecast_schema::{Prediction, VehicleGroup, DEFAULT_SERVICE};
+use lanecast_schema::{Prediction, VehicleGroup, DEFAULT_SERVICE, MAX_QUEUE_GROUPS};
 
 thread_local! {
     static LAST_ERROR: RefCell<(i32, CString)> = RefCell::new((LANECAST_OK, CString::default()));
@@ -114,6 +114,7 @@ unsafe fn service_name(service: *const c_char) -> Result<String, i32> {
     }
     // SAFETY: the caller passes a NUL-terminated string.
     match unsafe { CStr::from_ptr(service) }.to_str() {
+        Ok("") => Err(set_error(LANECAST_E_ARGUMENT, "service name is empty (NULL means the default)")),
         Ok(s) => Ok(s.to_string()),
         Err(_) => Err(set_error(LANECAST_E_ARGUMENT, "service name is not UTF-8")),
     }
@@ -132,7 +133,8 @@ impl std::fmt::Debug for lanecast_client {
 }
 
 /// Connects to the daemon serving `service` (NULL for the default). `max_groups` bounds the
-/// groups per request (0 for the default, 64). Returns NULL on failure.
+/// groups per request (0 for the default, 64; at most `MAX_QUEUE_GROUPS`, 65535, which no
+/// daemon exceeds). Returns NULL on failure.
 ///
 /// # Safety
 /// `service` is NULL or a NUL-terminated string.
@@ -142,6 +144,13 @@ pub unsafe extern "C" fn lanecast_connect(service: *const c_char, max_groups: u3
     guard(std::ptr::null_mut(), || {
         // SAFETY: forwarded from the caller.
         let Ok(service) = (unsafe { service_name(service) }) else { return std::ptr::null_mut() };
+        if max_groups as usize > MAX_QUEUE_GROUPS {
+            let why = format!(
+                "max_groups {max_groups}: a daemon serves at most {MAX_QUEUE_GROUPS} groups per request"
+            );
+            set_error(LANECAST_E_ARGUMENT, &why);
+            return std::ptr::null_mut();
+        }
         let mut config = ClientConfig::new().service(&service);
         if max_groups > 0 {
             config = config.max_groups_per_request(max_groups as usize);
@@ -268,6 +277,11 @@ pub unsafe extern "C" fn lanecast_prediction_error(
     len: usize,
 ) -> usize {
     if p.is_null() {
+        if !buf.is_null() && len > 0 {
+            // SAFETY: `buf` has room for `len >= 1` bytes.
+            unsafe { buf.write(0) };
+        }
+        set_error(LANECAST_E_ARGUMENT, "prediction is NULL");
         return 0;
     }
     guard(0, || {

@@ -100,6 +100,16 @@ int main(int argc, char **argv) {
               strcmp(lanecast_strerror(12345), "unknown lanecast return code") == 0,
           "lanecast_strerror");
     check(lanecast_predict(NULL, groups, 1, out, 0) == LANECAST_E_ARGUMENT, "NULL client: LANECAST_E_ARGUMENT");
+    check(lanecast_connect("", 0) == NULL && lanecast_last_error_code() == LANECAST_E_ARGUMENT &&
+              strstr(lanecast_last_error(), "service name is empty") != NULL,
+          "an empty service name: LANECAST_E_ARGUMENT");
+    check(lanecast_connect(service, 100000) == NULL && lanecast_last_error_code() == LANECAST_E_ARGUMENT &&
+              strstr(lanecast_last_error(), "max_groups 100000") != NULL,
+          "max_groups past what any daemon serves: LANECAST_E_ARGUMENT, named");
+    strcpy(message, "stale");
+    n = lanecast_prediction_error(NULL, message, sizeof message);
+    check(n == 0 && message[0] == '\0' && lanecast_last_error_code() == LANECAST_E_ARGUMENT,
+          "lanecast_prediction_error of NULL: an empty message and LANECAST_E_ARGUMENT");
 
     free(groups);
     free(out);

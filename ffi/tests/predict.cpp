@@ -95,6 +95,12 @@ int main(int argc, char **argv) {
         check(e.code() == LANECAST_E_NO_DAEMON && std::string(e.meaning()).find("no lanecastd") == 0,
               "probe of an unserved name throws Error(LANECAST_E_NO_DAEMON)");
     }
+    try {
+        lanecast::Client cut(std::string("lanecast-cpp-test\0junk", 22));
+        check(false, "a service name with a NUL byte throws");
+    } catch (const lanecast::Error &e) {
+        check(e.code() == LANECAST_E_ARGUMENT, "a service name with a NUL byte throws Error(LANECAST_E_ARGUMENT)");
+    }
     if (failures) std::printf("%d C++ checks failed\n", failures);
     return failures == 0 ? 0 : 1;
 }

@@ -27,6 +27,9 @@ pub const PROTOCOL_VERSION: u32 = 4;
 pub const T_MAX: usize = 32;
 /// Future steps a prediction can carry (5 s at 10 Hz fits).
 pub const F_MAX: usize = 50;
+/// Most groups a daemon holds at once (its queue is indexed by u16), so also the most one
+/// request can carry.
+pub const MAX_QUEUE_GROUPS: usize = u16::MAX as usize;
 /// Plausibility limits of [`VehicleGroup::validate`].
 pub const MAX_DISTANCE_M: f32 = 1000.0;
 pub const MAX_SPEED_MPS: f32 = 100.0;
