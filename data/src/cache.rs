@@ -60,8 +60,9 @@ impl CacheHeader {
     }
 }
 
-/// The temporary file a cache is written to before it is renamed into place.
-fn partial_path(path: &Path) -> PathBuf {
+/// The temporary file a cache (or a simulated recording's file) is written to before it is
+/// renamed into place.
+pub(crate) fn partial_path(path: &Path) -> PathBuf {
     let mut name = path.as_os_str().to_owned();
     name.push(".partial");
     PathBuf::from(name)

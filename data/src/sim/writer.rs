@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use super::observe::VehicleLog;
 use super::road::Road;
+use crate::cache::partial_path;
 use crate::error::DataError;
 use crate::highd::{recording_paths, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS};
 use crate::track::VehicleClass;
@@ -52,12 +53,6 @@ impl Drop for HighdWriter {
     }
 }
 
-fn partial(path: &Path) -> PathBuf {
-    let mut name = path.as_os_str().to_owned();
-    name.push(".partial");
-    PathBuf::from(name)
-}
-
 fn rename(from: &Path, to: &Path) -> Result<(), DataError> {
     std::fs::rename(from, to).map_err(|e| DataError::io(to, e))
 }
@@ -75,7 +70,7 @@ impl HighdWriter {
     pub fn create(dir: &Path, recording: u32) -> Result<Self, DataError> {
         std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
         let paths = recording_paths(dir, &format!("{recording:02}"));
-        let partials = paths.clone().map(|p| partial(&p));
+        let partials = paths.clone().map(|p| partial_path(&p));
         let open = |p: &Path| -> Result<csv::Writer<BufWriter<File>>, DataError> {
             let f = File::create(p).map_err(|e| DataError::io(p, e))?;
             Ok(csv::Writer::from_writer(BufWriter::with_capacity(1 << 20, f)))
