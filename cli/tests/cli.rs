@@ -5,13 +5,11 @@ use std::process::Command;
 use lanecast_data::SampleCache;
 
 mod common;
-use common::lanecast;
+use common::{lanecast, scratch};
 
 #[test]
 fn simulate_then_preprocess() {
-    let dir = std::env::temp_dir().join(format!("lanecast-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let dir = scratch("readme");
     let stdout = lanecast(
         ["simulate", "--minutes", "0.5", "--seed", "3", "--lanes", "2", "--out", "highd"],
         Some(&dir),
@@ -42,9 +40,7 @@ fn fails(args: &[&str], dir: &std::path::Path) -> String {
 
 #[test]
 fn preprocess_exits_non_zero_on_bad_input() {
-    let dir = std::env::temp_dir().join(format!("lanecast-cli-bad-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let dir = scratch("bad");
     // 6 s of traffic: readable, but no target with 3 s of history and 5 s of future.
     lanecast(["simulate", "--minutes", "0.1", "--seed", "3", "--out", "short"], Some(&dir));
     let err = fails(&["preprocess", "--highd", "short", "--out", "short.bin"], &dir);
@@ -79,9 +75,7 @@ fn preprocess_exits_non_zero_on_bad_input() {
 /// (it once never finished: arrivals without end at one instant).
 #[test]
 fn simulate_interrupted_leaves_the_last_good_recording_and_says_so() {
-    let dir = std::env::temp_dir().join(format!("lanecast-cli-sigint-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let dir = scratch("sigint");
     lanecast(["simulate", "--minutes", "0.2", "--seed", "3", "--out", "rec"], Some(&dir));
     let files =
         ["01_tracks.csv", "01_tracksMeta.csv", "01_recordingMeta.csv"].map(|f| dir.join("rec").join(f));
@@ -166,9 +160,7 @@ fn a_closed_pipe_is_no_panic() {
 /// (its samples used to fail one by one, without the file's name).
 #[test]
 fn a_cache_for_another_horizon_is_refused_by_name() {
-    let dir = std::env::temp_dir().join(format!("lanecast-cli-horizon-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let dir = scratch("horizon");
     lanecast(["simulate", "--minutes", "0.5", "--seed", "3", "--out", "rec"], Some(&dir));
     let cfg = lanecast_data::SampleConfig { history: 8, ..lanecast_data::SampleConfig::default() };
     let recs = lanecast_data::highd::read_dir(&dir.join("rec"), cfg.dt).expect("read");

@@ -18,3 +18,11 @@ pub fn lanecast<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>, cwd: Option<
     assert!(out.status.success(), "lanecast failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     stdout
 }
+
+/// An empty scratch directory for one test, named by `tag` and this process.
+pub fn scratch(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("lanecast-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
