@@ -44,6 +44,8 @@ pub(crate) struct Staged {
     history: Vec<[NodeState; N]>,
     over: Vec<[f32; M_CHANNELS]>,
     has_over: Vec<bool>,
+    /// Group `i` passed [`Staged::validate`] and has not been staged again since.
+    checked: Vec<bool>,
 }
 
 impl Staged {
@@ -67,6 +69,15 @@ impl Staged {
                     return err(format!("step {t} node {n}: non-finite position or velocity"));
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// [`Staged::validate`], once per staging of group `i`.
+    fn check(&mut self, i: usize) -> Result<()> {
+        if !self.checked[i] {
+            self.validate(i)?;
+            self.checked[i] = true;
         }
         Ok(())
     }
@@ -387,6 +398,7 @@ impl Session {
                 history: vec![[NodeState::default(); N]; opts.max_batch * t],
                 over: vec![[0.0; M_CHANNELS]; opts.max_batch * f],
                 has_over: vec![false; opts.max_batch],
+                checked: vec![false; opts.max_batch],
             },
             out: Outputs::new(opts.max_batch, f),
             scratch: Scratch::new(&net, chunk),
@@ -413,6 +425,7 @@ impl Session {
             return Err(EngineError::BatchTooLarge { got: i + 1, max: self.max_batch });
         }
         let (t, f) = (self.staged.t, self.staged.f);
+        self.staged.checked[i] = false;
         Ok(StagedGroup {
             history: &mut self.staged.history[i * t..(i + 1) * t],
             over: &mut self.staged.over[i * f..(i + 1) * f],
@@ -442,11 +455,12 @@ impl Session {
 
     /// Checks staged group `i` as [`Session::run`] will (known classes, finite positions and
     /// velocities), so a caller can answer a group that fails alone instead of failing its batch.
-    pub fn check_staged(&self, i: usize) -> Result<()> {
+    /// A group that passes is not checked again by the run, unless it is staged anew.
+    pub fn check_staged(&mut self, i: usize) -> Result<()> {
         if i >= self.max_batch {
             return Err(EngineError::BatchTooLarge { got: i + 1, max: self.max_batch });
         }
-        self.staged.validate(i)
+        self.staged.check(i)
     }
 
     /// Runs the network on staged groups `0..n`; their answers are then [`Session::output`].
@@ -467,7 +481,7 @@ impl Session {
         }
         self.last_run = 0;
         for i in 0..n {
-            self.staged.validate(i)?;
+            self.staged.check(i)?;
         }
         if n == 0 {
             return Ok(());
