@@ -102,7 +102,7 @@ fn sample_path_and_frame_builder_give_bit_identical_groups() {
             let objects = observations(&rec, step, road);
             unconfirmed +=
                 rec.tracks.iter().filter(|t| t.observed(step).is_some_and(|p| !p.confirmed)).count();
-            builder.push_tick((tick as u64 + 1) * 200_000_000, &objects);
+            builder.push_tick((tick as u64 + 1) * 200_000_000, &objects).unwrap();
             for sample in due.get(&(road, step)).into_iter().flatten() {
                 let group = builder.build(u64::from(sample.target), 0, 0).unwrap();
                 let ids: Vec<u64> = sample.ids.iter().map(|&id| u64::from(id)).collect();

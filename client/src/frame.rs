@@ -56,8 +56,19 @@ struct Tick {
     objects: Vec<TrackedObject>,
 }
 
-/// Keeps the last ticks (the history plus the estimator's window before it) and builds
-/// vehicle groups for chosen targets.
+/// Why [`FrameBuilder::push_tick`] refused a tick; the builder is left as it was.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    #[error("tick at {timestamp_ns} ns is not after the last one ({last_ns} ns): push ticks in time order")]
+    NotAfterLast { timestamp_ns: u64, last_ns: u64 },
+    #[error("track id {id} appears twice in the tick at {timestamp_ns} ns")]
+    DuplicateId { id: u64, timestamp_ns: u64 },
+    #[error("track id 0 in the tick at {timestamp_ns} ns: 0 marks an empty slot")]
+    ZeroId { timestamp_ns: u64 },
+}
+
+/// Keeps the ticks of the last `history_len + kinematics::WINDOW - 1` sample periods (the
+/// history plus the estimator's window before it) and builds vehicle groups for chosen targets.
 #[derive(Debug, Clone)]
 pub struct FrameBuilder {
     config: FrameBuilderConfig,
@@ -71,33 +82,71 @@ impl FrameBuilder {
         Self { config, ticks: VecDeque::with_capacity(Self::capacity(&config)) }
     }
 
-    /// Ticks kept: the history and the `kinematics::WINDOW - 1` before its first step, whose
-    /// positions the first step's velocity is estimated from.
+    /// Grid steps kept: the history and the `kinematics::WINDOW - 1` before its first step,
+    /// whose positions the first step's velocity is estimated from.
     fn capacity(config: &FrameBuilderConfig) -> usize {
         config.history_len + kinematics::WINDOW - 1
     }
 
-    /// Adds the objects seen at one tick; the oldest tick falls out once the buffer is full.
-    pub fn push_tick(&mut self, timestamp_ns: u64, objects: &[TrackedObject]) {
-        if self.ticks.len() == Self::capacity(&self.config) {
-            self.ticks.pop_front();
+    /// Adds the objects seen at one tick. Ticks must come in time order, each with distinct
+    /// non-zero track ids. A tick on the grid step of the last one (less than half a sample
+    /// period after it) replaces it; ticks older than the kept steps fall out.
+    pub fn push_tick(&mut self, timestamp_ns: u64, objects: &[TrackedObject]) -> Result<(), FrameError> {
+        if let Some(last) = self.ticks.back().filter(|last| timestamp_ns <= last.timestamp_ns) {
+            return Err(FrameError::NotAfterLast { timestamp_ns, last_ns: last.timestamp_ns });
+        }
+        let mut ids: Vec<u64> = objects.iter().map(|o| o.id).collect();
+        ids.sort_unstable();
+        if ids.first() == Some(&0) {
+            return Err(FrameError::ZeroId { timestamp_ns });
+        }
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(FrameError::DuplicateId { id: w[0], timestamp_ns });
+        }
+        if self.ticks.back().is_some_and(|last| self.offset(last, timestamp_ns) == 0) {
+            self.ticks.pop_back();
         }
         self.ticks.push_back(Tick { timestamp_ns, objects: objects.to_vec() });
+        let oldest = 1 - Self::capacity(&self.config) as i64;
+        while self.ticks.front().is_some_and(|t| self.offset(t, timestamp_ns) < oldest) {
+            self.ticks.pop_front();
+        }
+        Ok(())
     }
 
-    /// History ticks held for a group (at most `history_len`).
+    /// Grid steps from `now` back to `tick` (0 or negative).
+    fn offset(&self, tick: &Tick, now: u64) -> i64 {
+        steps_between(tick.timestamp_ns, now, self.config.sample_period_ns)
+    }
+
+    /// History steps of a group built now (at most `history_len`): the grid steps from the
+    /// oldest tick held to the current one, a step without a tick included.
     pub fn len(&self) -> usize {
-        self.ticks.len().min(self.config.history_len)
+        match (self.ticks.front(), self.ticks.back()) {
+            (Some(first), Some(now)) => {
+                let span = 1 - self.offset(first, now.timestamp_ns);
+                usize::try_from(span).unwrap_or(usize::MAX).min(self.config.history_len)
+            }
+            _ => 0,
+        }
     }
 
     pub fn is_empty(&self) -> bool {
         self.ticks.is_empty()
     }
 
-    /// Whether the history and the estimator's window before it are held, so that every step
-    /// of a group has the velocity the training data would have (`history_len + 4` ticks).
+    /// Whether every grid step of the history and of the estimator's window before it has a
+    /// tick, so that every step of a group has the velocity the training data would have
+    /// (`history_len + 4` steps).
     pub fn is_full(&self) -> bool {
-        self.ticks.len() == Self::capacity(&self.config)
+        let Some(now) = self.ticks.back() else { return false };
+        let mut held = [false; T_MAX + kinematics::WINDOW];
+        let oldest = 1 - Self::capacity(&self.config) as i64;
+        for t in &self.ticks {
+            let k = self.offset(t, now.timestamp_ns);
+            held[(k - oldest) as usize] = true;
+        }
+        held[..Self::capacity(&self.config)].iter().all(|&h| h)
     }
 
     pub fn clear(&mut self) {
@@ -114,23 +163,38 @@ impl FrameBuilder {
         Some(assign_slots(target, &confirmed, self.config.max_range_m))
     }
 
-    /// The group of `target_id` over the held history, oldest first. `None` when the target is
-    /// not seen (or not confirmed) at the current tick. Steps where the target is missing stay
-    /// absent (the daemon rejects such a group with a reason); a shorter history than the
-    /// model's T is rejected too, so callers usually wait for [`FrameBuilder::is_full`].
+    /// The group of `target_id` over the history, oldest first, one step per sample period
+    /// ending at the current tick: each step holds the last tick on its grid step, and a step
+    /// without a tick is absent, at its grid time. `None` when the target is not seen (or not
+    /// confirmed) at the current tick. Steps where the target is missing stay absent (the daemon
+    /// rejects such a group with a reason); a shorter history than the model's T is rejected
+    /// too, so callers usually wait for [`FrameBuilder::is_full`].
     pub fn build(&self, target_id: u64, stream_id: u64, sequence: u64) -> Option<VehicleGroup> {
         let node_ids = self.assign_slots(target_id)?;
-        let first = self.ticks.len() - self.len();
+        let now = self.ticks.back()?.timestamp_ns;
+        let steps = self.len();
         let mut group = VehicleGroup {
             stream_id,
             target_id,
             sequence,
             sample_period_ns: self.config.sample_period_ns,
             node_ids,
-            n_steps: self.len() as u32,
+            n_steps: steps as u32,
             ..VehicleGroup::default()
         };
-        for (step, tick_index) in (first..self.ticks.len()).enumerate() {
+        let mut held = [None; T_MAX];
+        for (index, tick) in self.ticks.iter().enumerate() {
+            let step = self.offset(tick, now) + steps as i64 - 1;
+            if let Ok(step @ 0..T_MAX) = usize::try_from(step) {
+                held[step] = Some(index);
+            }
+        }
+        for (step, tick_index) in held[..steps].iter().enumerate() {
+            let Some(tick_index) = *tick_index else {
+                let back = (steps - 1 - step) as u64 * self.config.sample_period_ns;
+                group.timestamps_ns[step] = now.saturating_sub(back);
+                continue;
+            };
             let tick = &self.ticks[tick_index];
             group.timestamps_ns[step] = tick.timestamp_ns;
             for (node, &id) in node_ids.iter().enumerate() {
@@ -148,18 +212,17 @@ impl FrameBuilder {
     /// and the earlier ones inside the estimator's window (`lanecast_vocab::kinematics`).
     fn velocity(&self, id: u64, index: usize) -> Option<[f32; 2]> {
         let now = self.ticks.get(index)?.timestamp_ns;
-        let period = self.config.sample_period_ns;
-        let points: Vec<(i64, [f32; 2])> = self
+        let first = 1 - kinematics::WINDOW as i64;
+        let mut points: Vec<(i64, [f32; 2])> = self
             .ticks
-            .iter()
-            .take(index + 1)
-            .skip((index + 1).saturating_sub(kinematics::WINDOW))
-            .filter_map(|t| {
-                let o = t.objects.iter().find(|o| o.id == id)?;
-                Some((steps_between(t.timestamp_ns, now, period), o.position))
-            })
+            .range(..=index)
+            .rev()
+            .map(|t| (self.offset(t, now), t))
+            .take_while(|&(k, _)| k >= first)
+            .filter_map(|(k, t)| Some((k, t.objects.iter().find(|o| o.id == id)?.position)))
             .collect();
-        kinematics::velocity_at(0, &points, period as f32 / 1e9)
+        points.reverse();
+        kinematics::velocity_at(0, &points, self.config.sample_period_ns as f32 / 1e9)
     }
 }
 
@@ -192,6 +255,10 @@ pub fn assign_slots(target: &TrackedObject, objects: &[TrackedObject], max_range
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn push(fb: &mut FrameBuilder, timestamp_ns: u64, objects: &[TrackedObject]) {
+        fb.push_tick(timestamp_ns, objects).expect("a tick in order with distinct ids");
+    }
 
     fn car(id: u64, x: f32, lane: i32) -> TrackedObject {
         TrackedObject {
@@ -243,7 +310,7 @@ mod tests {
         let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 3, ..Default::default() });
         for k in 0..7u64 {
             let x = 6.0 * k as f32 - 12.0;
-            fb.push_tick(1_000 + k * 200_000_000, &[car(1, x, 0), car(2, x + 20.0, 0)]);
+            push(&mut fb, 1_000 + k * 200_000_000, &[car(1, x, 0), car(2, x + 20.0, 0)]);
             assert_eq!(fb.is_full(), k == 6, "the history and the estimator's window");
         }
         let g = fb.build(1, 7, 42).expect("target present");
@@ -265,17 +332,19 @@ mod tests {
     #[test]
     fn objects_seen_once_are_not_confirmed() {
         let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 2, ..Default::default() });
-        fb.push_tick(0, &[car(1, 0.0, 0)]);
+        push(&mut fb, 0, &[car(1, 0.0, 0)]);
         assert!(fb.build(1, 0, 0).is_none(), "one observation: no velocity, no target");
         // Vehicle 2 appears at the current tick: seen once, so it fills no slot yet.
-        fb.push_tick(200_000_000, &[car(1, 6.0, 0), car(2, 30.0, 0)]);
+        push(&mut fb, 200_000_000, &[car(1, 6.0, 0), car(2, 30.0, 0)]);
         let g = fb.build(1, 0, 0).expect("target confirmed at the second tick");
         assert_eq!(g.node_ids[slot::PRECEDING], 0);
         assert!(!g.states[0][0].is_present(), "the target's first tick has no velocity");
         assert!(g.states[1][0].is_present());
         // A skipped tick (400 ms later) is a missing step, not a 200 ms step.
-        fb.push_tick(600_000_000, &[car(1, 18.0, 0), car(2, 42.0, 0)]);
+        push(&mut fb, 600_000_000, &[car(1, 18.0, 0), car(2, 42.0, 0)]);
         let g = fb.build(1, 0, 0).expect("target");
+        assert_eq!(&g.timestamps_ns[..2], &[400_000_000, 600_000_000]);
+        assert!(!g.states[0][0].is_present(), "nothing was seen at 400 ms");
         assert_eq!(g.node_ids[slot::PRECEDING], 2);
         let v = g.states[1][0].velocity;
         assert!((v[0] - 30.0).abs() < 1e-3, "{v:?}");
@@ -287,13 +356,64 @@ mod tests {
     fn slot_history_follows_the_current_holder() {
         let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 2, ..Default::default() });
         // At ticks 0 and 1 only vehicle 3 is ahead; at tick 2 vehicle 2 cuts in between.
-        fb.push_tick(0, &[car(1, -6.0, 0), car(3, 34.0, 0), car(2, 14.0, 1)]);
-        fb.push_tick(200_000_000, &[car(1, 0.0, 0), car(3, 40.0, 0), car(2, 20.0, 1)]);
-        fb.push_tick(400_000_000, &[car(1, 6.0, 0), car(3, 46.0, 0), car(2, 26.0, 0)]);
+        push(&mut fb, 0, &[car(1, -6.0, 0), car(3, 34.0, 0), car(2, 14.0, 1)]);
+        push(&mut fb, 200_000_000, &[car(1, 0.0, 0), car(3, 40.0, 0), car(2, 20.0, 1)]);
+        push(&mut fb, 400_000_000, &[car(1, 6.0, 0), car(3, 46.0, 0), car(2, 26.0, 0)]);
         let g = fb.build(1, 0, 0).expect("target present");
         assert_eq!(g.node_ids[slot::PRECEDING], 2);
         // The preceding slot's history is vehicle 2's, from when it was still in the right lane.
         assert_eq!(g.states[0][slot::PRECEDING].position, [20.0, -3.5]);
         assert!(fb.build(99, 0, 0).is_none());
+    }
+
+    #[test]
+    fn ticks_sit_on_the_grid_of_their_timestamps() {
+        let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 4, ..Default::default() });
+        // Every other step seen (a 2.5 Hz tracker): the history still spans 4 x 200 ms.
+        for k in 0..6u64 {
+            push(&mut fb, k * 400_000_000, &[car(1, 12.0 * k as f32, 0)]);
+        }
+        assert!(!fb.is_full());
+        let g = fb.build(1, 0, 0).expect("target");
+        assert_eq!(&g.timestamps_ns[..4], &[1_400_000_000, 1_600_000_000, 1_800_000_000, 2_000_000_000]);
+        let present: Vec<bool> = (0..4).map(|s| g.states[s][0].is_present()).collect();
+        assert_eq!(present, [false, true, false, true]);
+        assert_eq!(g.states[3][0].position[0], 60.0);
+        assert!((g.states[3][0].velocity[0] - 30.0).abs() < 1e-3);
+
+        // Jitter of up to 40 ms keeps each tick on its step; a tick 50 ms after the last
+        // replaces it.
+        let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 3, ..Default::default() });
+        for (k, jitter) in [0i64, 40, -40, 30, -20, 40, 0].into_iter().enumerate() {
+            let t = (k as i64 * 200 + jitter) as u64 * 1_000_000;
+            push(&mut fb, t, &[car(1, 6.0 * k as f32, 0)]);
+        }
+        assert!(fb.is_full());
+        push(&mut fb, 1_250_000_000, &[car(1, 99.0, 0)]);
+        let g = fb.build(1, 0, 0).expect("target");
+        assert_eq!(&g.timestamps_ns[..3], &[780_000_000, 1_040_000_000, 1_250_000_000]);
+        assert_eq!(g.states[2][0].position[0], 99.0);
+    }
+
+    #[test]
+    fn ticks_out_of_order_or_with_bad_ids_are_refused() {
+        let mut fb = FrameBuilder::new(FrameBuilderConfig::default());
+        push(&mut fb, 1_000, &[car(1, 0.0, 0)]);
+        let refused = [
+            (1_000, vec![car(1, 0.0, 0)], FrameError::NotAfterLast { timestamp_ns: 1_000, last_ns: 1_000 }),
+            (999, vec![car(1, 0.0, 0)], FrameError::NotAfterLast { timestamp_ns: 999, last_ns: 1_000 }),
+            (
+                200_001_000,
+                vec![car(2, 20.0, 0), car(1, 6.0, 0), car(2, -20.0, 0)],
+                FrameError::DuplicateId { id: 2, timestamp_ns: 200_001_000 },
+            ),
+            (200_001_000, vec![car(0, 6.0, 0)], FrameError::ZeroId { timestamp_ns: 200_001_000 }),
+        ];
+        for (t, objects, want) in refused {
+            assert_eq!(fb.push_tick(t, &objects), Err(want));
+        }
+        push(&mut fb, 200_001_000, &[car(1, 6.0, 0)]);
+        let g = fb.build(1, 0, 0).expect("the refused ticks changed nothing");
+        assert_eq!((g.n_steps, g.timestamps_ns[0]), (2, 1_000));
     }
 }

@@ -189,7 +189,7 @@ impl<'a> Demo<'a> {
                 let due = start + period.mul_f64(tick as f64);
                 std::thread::sleep(due.saturating_duration_since(Instant::now()));
             }
-            let groups = self.tick(tick, step);
+            let groups = self.tick(tick, step)?;
             for request in groups.chunks(self.args.targets) {
                 self.ask(client, step, request);
             }
@@ -202,7 +202,7 @@ impl<'a> Demo<'a> {
     }
 
     /// Feeds one step's objects to the frame builders; the groups to predict at this step.
-    fn tick(&mut self, tick: u64, step: i64) -> Vec<VehicleGroup> {
+    fn tick(&mut self, tick: u64, step: i64) -> anyhow::Result<Vec<VehicleGroup>> {
         let timestamp_ns = (tick + 1) * (DT as f64 * 1e9) as u64;
         let history = FrameBuilderConfig::default().history_len;
         let per_road = self.args.targets.div_ceil(self.builders.len().max(1));
@@ -211,7 +211,9 @@ impl<'a> Demo<'a> {
         for (&road, builder) in &mut self.builders {
             let objects = stream::objects_at(self.rec, step, road);
             self.window.vehicles += objects.len();
-            builder.push_tick(timestamp_ns, &objects);
+            builder
+                .push_tick(timestamp_ns, &objects)
+                .with_context(|| format!("recording step {step}, road {road}"))?;
             let eligible: Vec<u64> = objects
                 .iter()
                 .filter(|o| {
@@ -229,7 +231,7 @@ impl<'a> Demo<'a> {
                 groups.extend(builder.build(id, u64::from(road), tick));
             }
         }
-        groups
+        Ok(groups)
     }
 
     fn ask(&mut self, client: &mut Client, step: i64, groups: &[VehicleGroup]) {
