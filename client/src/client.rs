@@ -1,6 +1,7 @@
 //! The Rust client: connect, predict (blocking) and submit/poll (non-blocking).
 
 use std::collections::VecDeque;
+use std::mem::ManuallyDrop;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -9,7 +10,8 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use lanecast_schema::{
-    Prediction, RequestHeader, ResponseHeader, ResponseStatus, VehicleGroup, PROTOCOL_VERSION,
+    Prediction, RequestHeader, ResponseHeader, ResponseStatus, VehicleGroup, MAX_QUEUE_GROUPS,
+    PROTOCOL_VERSION,
 };
 
 use crate::config::ClientConfig;
@@ -31,6 +33,8 @@ type Pending = iceoryx2::pending_response::PendingResponse<
 
 /// How often a blocked wait wakes up to look after the connection.
 const BLOCK_SLICE: Duration = Duration::from_millis(10);
+/// The shortest blocking wait on the listener (see [`block`]).
+const MIN_BLOCK: Duration = Duration::from_millis(1);
 /// How often a waiting client checks that the daemon it sent to is still the one serving.
 const LIVENESS_PERIOD: Duration = Duration::from_millis(10);
 
@@ -100,10 +104,25 @@ struct Daemon {
 /// [`ClientError::NoDaemon`] instead of waiting out its timeout; the next call connects anew.
 pub struct Client {
     config: ClientConfig,
-    // Before the node (drop order).
     conn: Option<Connection>,
-    node: Node<Ipc>,
+    /// Dropped after `conn` by `Drop`, and only in the process that connected.
+    node: ManuallyDrop<Node<Ipc>>,
     next_ticket: u64,
+    /// The process that connected. A child forked from it shares the mappings of its ports and
+    /// must neither use nor release them: that would corrupt the parent's.
+    pid: u32,
+}
+
+impl Drop for Client {
+    fn drop(&mut self) {
+        if std::process::id() == self.pid {
+            self.conn = None;
+            // SAFETY: the node is dropped once, here, after the ports made from it.
+            unsafe { ManuallyDrop::drop(&mut self.node) }
+        } else {
+            std::mem::forget(self.conn.take());
+        }
+    }
 }
 
 impl std::fmt::Debug for Client {
@@ -321,9 +340,21 @@ impl Client {
     /// Connects to the daemon serving `config.service`; fails with [`ClientError::NoDaemon`]
     /// when none does.
     pub fn connect(config: ClientConfig) -> Result<Self, ClientError> {
+        if config.max_groups_per_request > MAX_QUEUE_GROUPS {
+            return Err(ClientError::BadRequest(format!(
+                "max groups per request {}: a daemon serves at most {MAX_QUEUE_GROUPS} groups per request",
+                config.max_groups_per_request
+            )));
+        }
         let node = create_node(&config)?;
         let conn = Connection::open(&config, &node)?;
-        Ok(Self { config, conn: Some(conn), node, next_ticket: 1 })
+        Ok(Self {
+            config,
+            conn: Some(conn),
+            node: ManuallyDrop::new(node),
+            next_ticket: 1,
+            pid: std::process::id(),
+        })
     }
 
     pub fn config(&self) -> &ClientConfig {
@@ -338,6 +369,7 @@ impl Client {
     /// The connection, made anew when there is none or its daemon is gone (requests still in
     /// flight to a gone daemon are dropped: their waits fail with `NoDaemon`).
     fn connection(&mut self) -> Result<&mut Connection, ClientError> {
+        self.same_process()?;
         if self.conn.as_mut().is_some_and(|c| c.daemon_gone(false).is_some()) {
             self.conn = None;
         }
@@ -346,6 +378,14 @@ impl Client {
             None => Connection::open(&self.config, &self.node)?,
         };
         Ok(self.conn.insert(conn))
+    }
+
+    /// Refuses a client used in a child forked after it connected.
+    fn same_process(&self) -> Result<(), ClientError> {
+        match std::process::id() {
+            pid if pid == self.pid => Ok(()),
+            _ => Err(ClientError::Forked { parent: self.pid }),
+        }
     }
 
     /// Drops the connection because its daemon is gone, as the error for a request in flight.
@@ -364,7 +404,11 @@ impl Client {
         timeout: Duration,
     ) -> Result<ResponseView, ClientError> {
         let ticket = self.submit(groups)?;
-        self.wait(ticket, timeout)
+        let answer = self.wait(ticket, timeout);
+        if answer.is_err() {
+            self.cancel(ticket);
+        }
+        answer
     }
 
     /// Sends `groups` without waiting; pair with [`Client::poll`] or [`Client::wait`].
@@ -458,6 +502,7 @@ impl Client {
 
     /// Non-blocking: the response of `ticket` if it has arrived.
     pub fn poll(&mut self, ticket: Ticket) -> Result<Option<ResponseView>, ClientError> {
+        self.same_process()?;
         let conn = self.conn.as_mut().ok_or(ClientError::UnknownTicket(ticket.0))?;
         let idx = conn
             .in_flight
@@ -483,9 +528,23 @@ impl Client {
     }
 
     /// Waits up to `timeout` for the response of `ticket`, with the configured wait strategy.
+    /// On a timeout the request is forgotten; on [`ClientError::Interrupted`] it stays in flight.
     pub fn wait(&mut self, ticket: Ticket, timeout: Duration) -> Result<ResponseView, ClientError> {
+        self.wait_interruptible(ticket, timeout, || false)
+    }
+
+    /// [`Client::wait`] that asks `interrupted` about every 10 ms whether to stop: then it
+    /// fails with [`ClientError::Interrupted`] and the request stays in flight. For callers
+    /// with signals of their own to check, such as Python's Ctrl-C.
+    pub fn wait_interruptible(
+        &mut self,
+        ticket: Ticket,
+        timeout: Duration,
+        mut interrupted: impl FnMut() -> bool,
+    ) -> Result<ResponseView, ClientError> {
         let start = Instant::now();
         let spin_budget = self.config.wait.spin_budget();
+        let mut asked = start;
         loop {
             if let Some(view) = self.poll(ticket)? {
                 return Ok(view);
@@ -493,6 +552,12 @@ impl Client {
             let elapsed = start.elapsed();
             if elapsed >= timeout {
                 return Err(self.timed_out(ticket, timeout));
+            }
+            if asked.elapsed() >= BLOCK_SLICE {
+                asked = Instant::now();
+                if interrupted() {
+                    return Err(ClientError::Interrupted);
+                }
             }
             let spinning = match spin_budget {
                 None => true,
@@ -505,10 +570,7 @@ impl Client {
                 std::hint::spin_loop();
                 std::thread::yield_now();
             } else {
-                let slice = (timeout - elapsed).min(BLOCK_SLICE);
-                conn.listener
-                    .timed_wait(|_| {}, slice)
-                    .map_err(|e| ClientError::transport("waiting for a response", e))?;
+                block(&conn.listener, (timeout - elapsed).min(BLOCK_SLICE))?;
             }
         }
     }
@@ -517,11 +579,9 @@ impl Client {
     /// `timeout` (at most 10 ms) passes; then [`Client::poll`] the tickets. For loops that keep
     /// several requests in flight.
     pub fn wait_any(&mut self, timeout: Duration) -> Result<(), ClientError> {
+        self.same_process()?;
         let Some(conn) = self.conn.as_ref() else { return Ok(()) };
-        conn.listener
-            .timed_wait(|_| {}, timeout.min(BLOCK_SLICE))
-            .map(|_| ())
-            .map_err(|e| ClientError::transport("waiting for a response", e))
+        block(&conn.listener, timeout.min(BLOCK_SLICE))
     }
 
     fn timed_out(&mut self, ticket: Ticket, timeout: Duration) -> ClientError {
@@ -536,6 +596,9 @@ impl Client {
 
     /// Forgets a submitted request whose answer is no longer wanted.
     pub fn cancel(&mut self, ticket: Ticket) {
+        if self.same_process().is_err() {
+            return;
+        }
         if let Some(conn) = self.conn.as_mut() {
             conn.in_flight.retain(|f| f.ticket != ticket.0);
         }
@@ -544,6 +607,24 @@ impl Client {
     /// Requests submitted and not yet answered.
     pub fn in_flight(&self) -> usize {
         self.conn.as_ref().map_or(0, |c| c.in_flight.len())
+    }
+}
+
+/// Blocks on the listener for up to `slice`. iceoryx2 turns a wait shorter than a microsecond
+/// into a zero `SO_RCVTIMEO`, which the kernel reads as no timeout at all, so a slice under
+/// [`MIN_BLOCK`] only looks for what has arrived.
+fn block(listener: &Listener<Ipc>, slice: Duration) -> Result<(), ClientError> {
+    match slice < MIN_BLOCK {
+        true => listener.try_wait(|_| {}).map(|_| ()).map_err(waiting),
+        false => listener.timed_wait(|_| {}, slice).map(|_| ()).map_err(waiting),
+    }
+}
+
+/// A failed wait on the response listener: a signal, or a transport error.
+fn waiting(e: iceoryx2::port::listener::ListenerWaitError) -> ClientError {
+    match e {
+        iceoryx2::port::listener::ListenerWaitError::InterruptSignal => ClientError::Interrupted,
+        e => ClientError::transport("waiting for a response", e),
     }
 }
 

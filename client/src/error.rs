@@ -32,6 +32,16 @@ pub enum ClientError {
     /// The daemon rejected the whole request (protocol mismatch, too many groups, malformed).
     #[error("request rejected by lanecastd (status {status}): {detail}")]
     Rejected { status: u32, detail: String },
+    /// A signal arrived during the wait (EINTR, e.g. Ctrl-C). [`crate::Client::wait`] leaves the
+    /// request in flight (wait again or cancel it); [`crate::Client::predict`] drops it.
+    #[error("a signal interrupted the wait for lanecastd's answer")]
+    Interrupted,
+    /// The client was connected by another process, which then forked this one: iceoryx2
+    /// ports cannot be shared across a fork.
+    #[error(
+        "this client was connected by process {parent} before a fork: connect a new client in this process"
+    )]
+    Forked { parent: u32 },
     /// An unknown ticket was polled.
     #[error("no request in flight with ticket {0}")]
     UnknownTicket(u64),

@@ -50,7 +50,11 @@ pub fn request_reload(
         if left.is_zero() {
             return Err(timed_out());
         }
-        let now = read_status_with(base, iceoryx2_config_file, left)?;
+        // A record that does not come within what is left is this call's timeout, not the wait's.
+        let now = read_status_with(base, iceoryx2_config_file, left).map_err(|e| match e {
+            ClientError::Timeout { .. } => timed_out(),
+            e => e,
+        })?;
         if now.pid != before.pid {
             return Err(ClientError::NoDaemon { service: base.to_string(), reason: Unserved::NoServer });
         }

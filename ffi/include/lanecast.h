@@ -88,6 +88,7 @@ enum lanecast_validation_error {
 #define LANECAST_E_REJECTED (-5)  /* the whole request was rejected (protocol, size) */
 #define LANECAST_E_TRANSPORT (-6) /* iceoryx2 transport error */
 #define LANECAST_E_INTERNAL (-7)  /* a bug in liblanecast */
+#define LANECAST_E_INTERRUPTED (-8) /* a signal interrupted the wait (EINTR); the request was dropped */
 
 typedef struct lanecast_vehicle_state {
     float position[2];

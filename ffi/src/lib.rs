@@ -18,7 +18,7 @@ use std::sync::Once;
 use std::time::Duration;
 
 use ::lanecast_client::{read_status, Client, ClientConfig, ClientError, DaemonStatus};
-use lanecast_schema::{Prediction, VehicleGroup, DEFAULT_SERVICE, MAX_QUEUE_GROUPS};
+use lanecast_schema::{Prediction, VehicleGroup, DEFAULT_SERVICE};
 
 thread_local! {
     static LAST_ERROR: RefCell<(i32, CString)> = RefCell::new((LANECAST_OK, CString::default()));
@@ -47,9 +47,10 @@ pub const LANECAST_E_LIMIT: i32 = -4;
 pub const LANECAST_E_REJECTED: i32 = -5;
 pub const LANECAST_E_TRANSPORT: i32 = -6;
 pub const LANECAST_E_INTERNAL: i32 = -7;
+pub const LANECAST_E_INTERRUPTED: i32 = -8;
 
 /// (code, name, meaning), NUL-terminated for C.
-const CODES: [(i32, &str, &CStr); 8] = [
+const CODES: [(i32, &str, &CStr); 9] = [
     (LANECAST_OK, "LANECAST_OK", c"ok"),
     (
         LANECAST_E_ARGUMENT,
@@ -78,17 +79,23 @@ const CODES: [(i32, &str, &CStr); 8] = [
     ),
     (LANECAST_E_TRANSPORT, "LANECAST_E_TRANSPORT", c"iceoryx2 transport error"),
     (LANECAST_E_INTERNAL, "LANECAST_E_INTERNAL", c"internal error in liblanecast (a bug: please report it)"),
+    (
+        LANECAST_E_INTERRUPTED,
+        "LANECAST_E_INTERRUPTED",
+        c"a signal interrupted the wait for the answer (EINTR); the request was dropped",
+    ),
 ];
 
 fn code_of(e: &ClientError) -> i32 {
     match e {
         ClientError::NoDaemon { .. } => LANECAST_E_NO_DAEMON,
         ClientError::Timeout { .. } => LANECAST_E_TIMEOUT,
-        ClientError::BadRequest(_) => LANECAST_E_ARGUMENT,
+        ClientError::BadRequest(_) | ClientError::Forked { .. } => LANECAST_E_ARGUMENT,
         ClientError::Limit { .. } => LANECAST_E_LIMIT,
         ClientError::Rejected { .. } => LANECAST_E_REJECTED,
         ClientError::Transport { .. } | ClientError::PermissionDenied { .. } => LANECAST_E_TRANSPORT,
         ClientError::UnknownTicket(_) | ClientError::Mismatch { .. } => LANECAST_E_INTERNAL,
+        ClientError::Interrupted => LANECAST_E_INTERRUPTED,
     }
 }
 
@@ -133,7 +140,7 @@ impl std::fmt::Debug for lanecast_client {
 }
 
 /// Connects to the daemon serving `service` (NULL for the default). `max_groups` bounds the
-/// groups per request (0 for the default, 64; at most `MAX_QUEUE_GROUPS`, 65535, which no
+/// groups per request (0 for the default, 64; at most `lanecast_schema::MAX_QUEUE_GROUPS`, 65535, which no
 /// daemon exceeds). Returns NULL on failure.
 ///
 /// # Safety
@@ -144,13 +151,6 @@ pub unsafe extern "C" fn lanecast_connect(service: *const c_char, max_groups: u3
     guard(std::ptr::null_mut(), || {
         // SAFETY: forwarded from the caller.
         let Ok(service) = (unsafe { service_name(service) }) else { return std::ptr::null_mut() };
-        if max_groups as usize > MAX_QUEUE_GROUPS {
-            let why = format!(
-                "max_groups {max_groups}: a daemon serves at most {MAX_QUEUE_GROUPS} groups per request"
-            );
-            set_error(LANECAST_E_ARGUMENT, &why);
-            return std::ptr::null_mut();
-        }
         let mut config = ClientConfig::new().service(&service);
         if max_groups > 0 {
             config = config.max_groups_per_request(max_groups as usize);

@@ -97,6 +97,7 @@ int main(int argc, char **argv) {
     rc = lanecast_probe("lanecast-c-test-nobody-serves-this", 100000000ull, &status);
     check(rc == LANECAST_E_NO_DAEMON, "lanecast_probe of an unserved name: LANECAST_E_NO_DAEMON");
     check(strstr(lanecast_strerror(LANECAST_E_TIMEOUT), "did not answer") != NULL &&
+              strstr(lanecast_strerror(LANECAST_E_INTERRUPTED), "signal interrupted") != NULL &&
               strcmp(lanecast_strerror(12345), "unknown lanecast return code") == 0,
           "lanecast_strerror");
     check(lanecast_predict(NULL, groups, 1, out, 0) == LANECAST_E_ARGUMENT, "NULL client: LANECAST_E_ARGUMENT");
@@ -104,7 +105,7 @@ int main(int argc, char **argv) {
               strstr(lanecast_last_error(), "service name is empty") != NULL,
           "an empty service name: LANECAST_E_ARGUMENT");
     check(lanecast_connect(service, 100000) == NULL && lanecast_last_error_code() == LANECAST_E_ARGUMENT &&
-              strstr(lanecast_last_error(), "max_groups 100000") != NULL,
+              strstr(lanecast_last_error(), "max groups per request 100000") != NULL,
           "max_groups past what any daemon serves: LANECAST_E_ARGUMENT, named");
     strcpy(message, "stale");
     n = lanecast_prediction_error(NULL, message, sizeof message);

@@ -89,9 +89,11 @@ impl Tally {
             ClientError::Limit { message, .. } if message.contains("in flight") => f.in_flight_limit += 1,
             ClientError::Limit { .. } | ClientError::PermissionDenied { .. } => f.limit += 1,
             ClientError::Rejected { .. } => f.rejected += 1,
-            ClientError::BadRequest(_) | ClientError::Transport { .. } | ClientError::Mismatch { .. } => {
-                f.transport += 1
-            }
+            ClientError::BadRequest(_)
+            | ClientError::Forked { .. }
+            | ClientError::Transport { .. }
+            | ClientError::Interrupted
+            | ClientError::Mismatch { .. } => f.transport += 1,
         }
     }
 }
