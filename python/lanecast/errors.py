@@ -14,7 +14,8 @@ class DaemonTimeoutError(LanecastError, TimeoutError):
 
 
 class BadRequestError(LanecastError, ValueError):
-    """No groups, more than the client's max_groups, or a bad service name."""
+    """No groups, more than the client's max_groups, a bad service name, timeout or wait
+    strategy, or a Client used in a child forked after it connected."""
 
 
 class LimitError(LanecastError):

@@ -1,25 +1,67 @@
 //! `Client`, its `Predictions` as numpy arrays, and the readiness probe `status`.
 
-use std::time::Duration;
+use std::thread::ThreadId;
+use std::time::{Duration, Instant};
 
 use lanecast_client::json::{prediction_to_json, status_to_json};
-use lanecast_client::{read_status, request_reload, status_text, ClientConfig, ReloadOutcome, WaitStrategy};
+use lanecast_client::{
+    read_status, request_reload, status_text, ClientConfig, ClientError, ReloadOutcome, Ticket, WaitStrategy,
+};
 use lanecast_schema::{Gaussian2, Prediction, Status, N_MODES, N_NODES};
 use numpy::ndarray::{Array1, Array2, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4};
 use pyo3::prelude::*;
-use pyo3::types::PyList;
+use pyo3::types::{PyDict, PyList};
 
+use crate::args::seconds;
 use crate::groups::Groups;
-use crate::{client_error, from_json_text, group_error};
+use crate::{client_error, from_json_text};
 
 /// A connection to `lanecastd` (one per thread, like the Rust client; it reconnects by itself
 /// after a daemon restart).
-#[pyclass(module = "lanecast._lanecast", unsendable)]
+#[pyclass(module = "lanecast._lanecast")]
 #[derive(Debug)]
 pub struct Client {
-    inner: lanecast_client::Client,
+    inner: Owned,
     timeout: Duration,
+}
+
+/// The Rust client, used only on the thread that made it ([`Owned::get`] refuses the others
+/// with a `RuntimeError`) and released on whichever thread Python lets go of it.
+#[derive(Debug)]
+struct Owned {
+    thread: ThreadId,
+    client: lanecast_client::Client,
+}
+
+// SAFETY: the iceoryx2 ports in the client are not `Send` because their reference counts are
+// not atomic. Every call that uses them goes through `Owned::get` on the owning thread, or runs
+// on it with the GIL released (`Client::wait`). The one exception is the drop: pyo3 drops a
+// pyclass once no borrow of it is left, so no thread can reach the ports any more, and they
+// share nothing with another client (each has its own node).
+unsafe impl Send for Owned {}
+// SAFETY: as above; pyo3's borrow flag never lets two threads hold it at once.
+unsafe impl Sync for Owned {}
+
+impl Owned {
+    fn get(&mut self) -> PyResult<&mut lanecast_client::Client> {
+        match std::thread::current().id() == self.thread {
+            true => Ok(&mut self.client),
+            false => Err(pyo3::exceptions::PyRuntimeError::new_err(
+                "a lanecast Client belongs to the thread that made it: make one per thread",
+            )),
+        }
+    }
+
+    /// A method, so that the closure in `Client::wait` captures the whole (`Send`) wrapper.
+    fn wait(
+        &mut self,
+        ticket: Ticket,
+        timeout: Duration,
+        interrupted: impl FnMut() -> bool,
+    ) -> Result<Vec<Prediction>, ClientError> {
+        self.client.wait_interruptible(ticket, timeout, interrupted).map(|view| view.to_vec())
+    }
 }
 
 #[pymethods]
@@ -35,20 +77,22 @@ impl Client {
         timeout_s: f64,
         budget_s: f64,
     ) -> PyResult<Self> {
-        let wait: WaitStrategy = wait.parse().map_err(|e: String| group_error(py, e))?;
-        let seconds = |name: &str, s: f64| match Duration::try_from_secs_f64(s) {
-            Ok(d) => Ok(d),
-            Err(_) => Err(group_error(py, format!("{name} = {s}: give 0 or a positive number of seconds"))),
-        };
+        let bad = |message: String| crate::raise(py, "BadRequestError", message);
+        let wait: WaitStrategy = wait.parse().map_err(bad)?;
+        if max_groups == 0 || max_in_flight == 0 {
+            return Err(bad(format!(
+                "max_groups = {max_groups}, max_in_flight = {max_in_flight}: give at least 1"
+            )));
+        }
         let config = ClientConfig::new()
             .service(&service)
             .max_groups_per_request(max_groups)
             .max_in_flight(max_in_flight)
             .wait_strategy(wait)
-            .budget(seconds("budget_s", budget_s)?);
-        let timeout = seconds("timeout_s", timeout_s)?;
-        let inner = lanecast_client::Client::connect(config).map_err(|e| client_error(py, e))?;
-        Ok(Self { inner, timeout })
+            .budget(seconds(py, "budget_s", budget_s, true)?);
+        let timeout = seconds(py, "timeout_s", timeout_s, false)?;
+        let client = lanecast_client::Client::connect(config).map_err(|e| client_error(py, e))?;
+        Ok(Self { inner: Owned { thread: std::thread::current().id(), client }, timeout })
     }
 
     /// Predicts `groups`: a `Groups`, a (B, T, 9, 4) or (T, 9, 4) states array (see
@@ -63,26 +107,62 @@ impl Client {
     ) -> PyResult<Predictions> {
         let groups = as_groups(py, groups)?;
         let timeout = match timeout_s {
-            Some(s) => Duration::try_from_secs_f64(s).map_err(|_| {
-                group_error(py, format!("timeout_s = {s}: give a positive number of seconds"))
-            })?,
+            Some(s) => seconds(py, "timeout_s", s, false)?,
             None => self.timeout,
         };
-        let view = self.inner.predict(&groups.groups, timeout).map_err(|e| client_error(py, e))?;
-        Ok(Predictions { predictions: view.to_vec() })
+        let ticket = self.inner.get()?.submit(&groups.groups).map_err(|e| client_error(py, e))?;
+        let answer = self.wait(py, ticket, timeout);
+        if answer.is_err() {
+            self.inner.client.cancel(ticket);
+        }
+        Ok(Predictions { predictions: answer? })
     }
 
     #[getter]
     fn service(&self) -> String {
-        self.inner.config().service_name().to_string()
+        self.inner.client.config().service_name().to_string()
     }
 
     fn __repr__(&self) -> String {
         format!(
             "Client(service={:?}, connected={})",
-            self.inner.config().service_name(),
-            self.inner.is_connected()
+            self.inner.client.config().service_name(),
+            self.inner.client.is_connected()
         )
+    }
+}
+
+impl Client {
+    /// Waits for `ticket` with the GIL released, so other Python threads run meanwhile, and
+    /// stops for Ctrl-C (or any signal whose Python handler raises) within about 10 ms.
+    fn wait(&mut self, py: Python<'_>, ticket: Ticket, timeout: Duration) -> PyResult<Vec<Prediction>> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let mut raised: Option<PyErr> = None;
+            let owned = &mut self.inner;
+            let left = deadline.saturating_duration_since(Instant::now());
+            let answer = py.detach(|| {
+                let interrupted = || match Python::attach(|py| py.check_signals()) {
+                    Ok(()) => false,
+                    Err(e) => {
+                        raised = Some(e);
+                        true
+                    }
+                };
+                owned.wait(ticket, left, interrupted)
+            });
+            match (answer, raised) {
+                (_, Some(e)) => return Err(e),
+                (Ok(predictions), None) => return Ok(predictions),
+                // A signal cut a blocking wait short (EINTR): its handler may raise, else go on.
+                (Err(ClientError::Interrupted), None) => py.check_signals()?,
+                // The whole wait, not its last slice after a signal.
+                (Err(ClientError::Timeout { service, .. }), None) => {
+                    return Err(client_error(py, ClientError::Timeout { service, timeout }))
+                }
+                (Err(e), None) => return Err(client_error(py, e)),
+            }
+        }
     }
 }
 
@@ -90,7 +170,11 @@ fn as_groups(py: Python<'_>, groups: &Bound<'_, PyAny>) -> PyResult<Groups> {
     if let Ok(g) = groups.cast::<Groups>() {
         return Ok(g.get().clone());
     }
-    if groups.is_instance_of::<pyo3::types::PyDict>() || groups.is_instance_of::<PyList>() {
+    let dicts = match groups.cast::<PyList>() {
+        Ok(list) => list.get_item(0).map_or(true, |first| first.is_instance_of::<PyDict>()),
+        Err(_) => groups.is_instance_of::<PyDict>(),
+    };
+    if dicts {
         return Groups::from_dicts(py, groups);
     }
     let from_arrays = py.get_type::<Groups>().getattr("from_arrays")?;
@@ -309,10 +393,8 @@ impl Predictions {
 #[pyfunction]
 #[pyo3(signature = (service=lanecast_schema::DEFAULT_SERVICE.to_string(), timeout_s=2.0))]
 pub fn status(py: Python<'_>, service: String, timeout_s: f64) -> PyResult<Bound<'_, PyAny>> {
-    let timeout = Duration::try_from_secs_f64(timeout_s).map_err(|_| {
-        group_error(py, format!("timeout_s = {timeout_s}: give a positive number of seconds"))
-    })?;
-    let s = read_status(&service, timeout).map_err(|e| client_error(py, e))?;
+    let timeout = seconds(py, "timeout_s", timeout_s, false)?;
+    let s = py.detach(|| read_status(&service, timeout)).map_err(|e| client_error(py, e))?;
     from_json_text(py, &status_to_json(&s).to_string())
 }
 
@@ -324,9 +406,7 @@ pub fn status(py: Python<'_>, service: String, timeout_s: f64) -> PyResult<Bound
 #[pyfunction]
 #[pyo3(signature = (service=lanecast_schema::DEFAULT_SERVICE.to_string(), timeout_s=30.0))]
 pub fn reload(py: Python<'_>, service: String, timeout_s: f64) -> PyResult<String> {
-    let timeout = Duration::try_from_secs_f64(timeout_s).map_err(|_| {
-        group_error(py, format!("timeout_s = {timeout_s}: give a positive number of seconds"))
-    })?;
+    let timeout = seconds(py, "timeout_s", timeout_s, false)?;
     match py.detach(|| request_reload(&service, None, timeout)) {
         Ok(ReloadOutcome::Swapped { model_version }) => Ok(format!("{model_version:016x}")),
         Ok(ReloadOutcome::Failed { reason }) => Err(crate::raise(

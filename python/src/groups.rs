@@ -4,11 +4,12 @@
 use lanecast_client::json::group_from_value;
 use lanecast_client::{FrameBuilderConfig, TrackedObject};
 use lanecast_schema::{VehicleClass, VehicleGroup, VehicleState, N_NODES, T_MAX};
-use numpy::ndarray::{Array4, ArrayView1, ArrayView2};
-use numpy::{AllowTypeChange, IntoPyArray, PyArray4, PyArrayLike1, PyArrayLike2, PyArrayLike3, PyArrayLike4};
+use numpy::ndarray::{Array4, Ix1, Ix2};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray4, PyArrayLike3, PyArrayLike4};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyDict, PyList, PyTuple};
 
+use crate::args::{check_len, check_shape, floats, period_ns, whole};
 use crate::{group_error, to_json_text};
 
 /// Default box of a vehicle given without one (a car).
@@ -35,13 +36,20 @@ impl Groups {
         py: Python<'_>,
         states: &Bound<'_, PyAny>,
         sample_period_s: f64,
-        lengths: Option<PyArrayLike2<'_, f32, AllowTypeChange>>,
-        widths: Option<PyArrayLike2<'_, f32, AllowTypeChange>>,
-        classes: Option<PyArrayLike2<'_, u8, AllowTypeChange>>,
-        node_ids: Option<PyArrayLike2<'_, u64, AllowTypeChange>>,
-        stream_ids: Option<PyArrayLike1<'_, u64, AllowTypeChange>>,
-        sequences: Option<PyArrayLike1<'_, u64, AllowTypeChange>>,
+        lengths: Option<&Bound<'_, PyAny>>,
+        widths: Option<&Bound<'_, PyAny>>,
+        classes: Option<&Bound<'_, PyAny>>,
+        node_ids: Option<&Bound<'_, PyAny>>,
+        stream_ids: Option<&Bound<'_, PyAny>>,
+        sequences: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let period_ns = period_ns(py, "sample_period_s", sample_period_s)?;
+        let lengths = lengths.map(|a| floats::<Ix2>("lengths", a)).transpose()?;
+        let widths = widths.map(|a| floats::<Ix2>("widths", a)).transpose()?;
+        let classes = classes.map(|a| whole::<u8, Ix2>("classes", a)).transpose()?;
+        let node_ids = node_ids.map(|a| whole::<u64, Ix2>("node_ids", a)).transpose()?;
+        let stream_ids = stream_ids.map(|a| whole::<u64, Ix1>("stream_ids", a)).transpose()?;
+        let sequences = sequences.map(|a| whole::<u64, Ix1>("sequences", a)).transpose()?;
         let states = batch_of_states(states)?;
         let states = states.as_array();
         let (b, t, nodes, four) = states.dim();
@@ -63,7 +71,6 @@ impl Groups {
             stream_ids.as_ref().map(|a| check_len(py, "stream_ids", a.as_array(), b)).transpose()?;
         let sequences =
             sequences.as_ref().map(|a| check_len(py, "sequences", a.as_array(), b)).transpose()?;
-        let period_ns = (sample_period_s * 1e9).round() as u64;
         let mut groups = Vec::with_capacity(b);
         for g in 0..b {
             let mut group = VehicleGroup {
@@ -110,9 +117,12 @@ impl Groups {
     /// one dict or a list of them.
     #[staticmethod]
     pub fn from_dicts(py: Python<'_>, dicts: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let items: Vec<Bound<'_, PyAny>> = match dicts.cast::<PyList>() {
-            Ok(list) => list.iter().collect(),
-            Err(_) => vec![dicts.clone()],
+        let items: Vec<Bound<'_, PyAny>> = if let Ok(list) = dicts.cast::<PyList>() {
+            list.iter().collect()
+        } else if let Ok(tuple) = dicts.cast::<PyTuple>() {
+            tuple.iter().collect()
+        } else {
+            vec![dicts.clone()]
         };
         let mut groups = Vec::with_capacity(items.len());
         for (i, item) in items.iter().enumerate() {
@@ -170,33 +180,16 @@ fn batch_of_states<'py>(states: &Bound<'py, PyAny>) -> PyResult<PyArrayLike4<'py
         let array = one.as_array().insert_axis(numpy::ndarray::Axis(0)).to_owned();
         return array.into_pyarray(states.py()).into_any().extract();
     }
-    states.extract()
-}
-
-/// `a` if it has the shape `want`, else a `GroupError` naming the argument.
-fn check_shape<'a, T>(
-    py: Python<'_>,
-    name: &str,
-    a: ArrayView2<'a, T>,
-    want: (usize, usize),
-) -> PyResult<ArrayView2<'a, T>> {
-    match a.dim() == want {
-        true => Ok(a),
-        false => Err(group_error(py, format!("{name} has shape {:?}, want {want:?}", a.dim()))),
-    }
-}
-
-/// `a` if it has `want` entries, else a `GroupError` naming the argument.
-fn check_len<'a, T>(
-    py: Python<'_>,
-    name: &str,
-    a: ArrayView1<'a, T>,
-    want: usize,
-) -> PyResult<ArrayView1<'a, T>> {
-    match a.len() == want {
-        true => Ok(a),
-        false => Err(group_error(py, format!("{name} has {} entries, want {want}", a.len()))),
-    }
+    states.extract().map_err(|e: PyErr| {
+        let py = states.py();
+        group_error(
+            py,
+            format!(
+                "states: want a (groups, steps, {N_NODES}, 4) or (steps, {N_NODES}, 4) numeric array ({})",
+                e.value(py)
+            ),
+        )
+    })
 }
 
 /// The client's frame builder: tracked objects per tick in, vehicle groups out, slots chosen
@@ -211,33 +204,61 @@ pub struct FrameBuilder {
 impl FrameBuilder {
     #[new]
     #[pyo3(signature = (history_len=16, sample_period_s=0.2, max_range_m=None))]
-    fn new(history_len: usize, sample_period_s: f64, max_range_m: Option<f32>) -> Self {
-        let defaults = FrameBuilderConfig::default();
+    fn new(
+        py: Python<'_>,
+        history_len: usize,
+        sample_period_s: f64,
+        max_range_m: Option<f32>,
+    ) -> PyResult<Self> {
+        if !(1..=T_MAX).contains(&history_len) {
+            return Err(group_error(py, format!("history_len = {history_len}: give 1 to {T_MAX} steps")));
+        }
+        let max_range_m = max_range_m.unwrap_or(FrameBuilderConfig::default().max_range_m);
+        if !(max_range_m.is_finite() && max_range_m > 0.0) {
+            return Err(group_error(
+                py,
+                format!("max_range_m = {max_range_m}: give a positive number of metres"),
+            ));
+        }
         let config = FrameBuilderConfig {
             history_len,
-            sample_period_ns: (sample_period_s * 1e9).round() as u64,
-            max_range_m: max_range_m.unwrap_or(defaults.max_range_m),
+            sample_period_ns: period_ns(py, "sample_period_s", sample_period_s)?,
+            max_range_m,
         };
-        Self { inner: lanecast_client::FrameBuilder::new(config) }
+        Ok(Self { inner: lanecast_client::FrameBuilder::new(config) })
     }
 
-    /// Adds one tick: per object its track id (non-zero), position (N, 2) in metres (x along
-    /// the road), lane index (increasing to the right), and optionally lengths, widths (N,)
-    /// and classes (N,; 0 car, 1 truck, 2 motorcycle). Velocities are estimated from the
-    /// positions of the last ticks, as for the training data (`lanecast_vocab::kinematics`).
+    /// Adds one tick, later than the last: per object its track id (non-zero, distinct),
+    /// position (N, 2) in metres (x along the road), lane index (increasing to the right), and
+    /// optionally lengths, widths (N,) and classes (N,; 0 car, 1 truck, 2 motorcycle). The tick
+    /// sits on the sample grid by its time; velocities are estimated from the positions of the
+    /// last ticks, as for the training data (`lanecast_vocab::kinematics`).
     #[pyo3(signature = (timestamp_s, ids, positions, lanes, lengths=None, widths=None, classes=None))]
     #[allow(clippy::too_many_arguments)]
     fn push_tick(
         &mut self,
         py: Python<'_>,
         timestamp_s: f64,
-        ids: PyArrayLike1<'_, u64, AllowTypeChange>,
-        positions: PyArrayLike2<'_, f32, AllowTypeChange>,
-        lanes: PyArrayLike1<'_, i32, AllowTypeChange>,
-        lengths: Option<PyArrayLike1<'_, f32, AllowTypeChange>>,
-        widths: Option<PyArrayLike1<'_, f32, AllowTypeChange>>,
-        classes: Option<PyArrayLike1<'_, u8, AllowTypeChange>>,
+        ids: &Bound<'_, PyAny>,
+        positions: &Bound<'_, PyAny>,
+        lanes: &Bound<'_, PyAny>,
+        lengths: Option<&Bound<'_, PyAny>>,
+        widths: Option<&Bound<'_, PyAny>>,
+        classes: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
+        let timestamp_ns = (timestamp_s * 1e9).round();
+        if !(0.0..u64::MAX as f64).contains(&timestamp_ns) {
+            return Err(group_error(
+                py,
+                format!("timestamp_s = {timestamp_s}: give a finite time of at least 0 s"),
+            ));
+        }
+        let ids = whole::<u64, Ix1>("ids", ids)?;
+        let positions = floats::<Ix2>("positions", positions)?;
+        let lanes = whole::<i32, Ix1>("lanes", lanes)?;
+        let lengths = lengths.map(|a| floats::<Ix1>("lengths", a)).transpose()?;
+        let widths = widths.map(|a| floats::<Ix1>("widths", a)).transpose()?;
+        let classes = classes.map(|a| whole::<u8, Ix1>("classes", a)).transpose()?;
         let ids = ids.as_array();
         let n = ids.len();
         let positions = check_shape(py, "positions", positions.as_array(), (n, 2))?;
@@ -263,9 +284,7 @@ impl FrameBuilder {
                 lane: lanes[i],
             });
         }
-        let timestamp_ns = (timestamp_s * 1e9).round().max(0.0) as u64;
-        self.inner.push_tick(timestamp_ns, &objects);
-        Ok(())
+        self.inner.push_tick(timestamp_ns as u64, &objects).map_err(|e| group_error(py, e))
     }
 
     /// The groups of `target_ids` over the held history; a target not seen at the current

@@ -2,6 +2,7 @@
 //! The pure-Python package `lanecast` (python/lanecast/) re-exports it with the exception
 //! classes and the type stubs.
 
+mod args;
 mod client;
 mod groups;
 
@@ -24,7 +25,7 @@ pub(crate) fn client_error(py: Python<'_>, e: ClientError) -> PyErr {
     let class = match &e {
         ClientError::NoDaemon { .. } => "NoDaemonError",
         ClientError::Timeout { .. } => "DaemonTimeoutError",
-        ClientError::BadRequest(_) => "BadRequestError",
+        ClientError::BadRequest(_) | ClientError::Forked { .. } => "BadRequestError",
         ClientError::Limit { .. } => "LimitError",
         ClientError::Rejected { .. } => "RejectedError",
         _ => "TransportError",
@@ -38,18 +39,20 @@ pub(crate) fn group_error(py: Python<'_>, message: impl std::fmt::Display) -> Py
 }
 
 /// `obj` as JSON text through Python's own `json` module (dicts and lists as `json.dumps` sees
-/// them). NaN and infinities have no JSON form: a `GroupError` says to use null instead.
+/// them, numpy scalars and arrays as their `tolist()`). NaN and infinities have no JSON form: a
+/// `GroupError` says to use null instead.
 pub(crate) fn to_json_text(obj: &Bound<'_, PyAny>) -> PyResult<String> {
     let py = obj.py();
     let kwargs = pyo3::types::PyDict::new(py);
     kwargs.set_item("allow_nan", false)?;
+    kwargs.set_item("default", py.import("operator")?.call_method1("methodcaller", ("tolist",))?)?;
     match py.import("json")?.call_method("dumps", (obj,), Some(&kwargs)) {
         Ok(text) => text.extract(),
-        Err(e) if e.is_instance_of::<pyo3::exceptions::PyValueError>(py) => Err(group_error(
+        Err(e) if e.to_string().contains("Out of range float values") => Err(group_error(
             py,
             format!("{e}: a group dict holds NaN or an infinity; give null for a step where a vehicle was not seen"),
         )),
-        Err(e) => Err(e),
+        Err(e) => Err(group_error(py, format!("a group dict is not JSON ({e})"))),
     }
 }
 
