@@ -13,7 +13,7 @@
 //!   mappings.
 //! - [`housekeeping`]: the dead-node cleanup thread, rate-limited warnings.
 //! - [`stats`]: counters, latency windows and histograms.
-//! - [`metrics`]: the Prometheus exporter (`--metrics-addr`).
+//! - [`metrics`]: the Prometheus exporter (`--metrics-addr`); [`scrape`]: its bounded HTTP side.
 //! - [`systemd`]: readiness and watchdog notifications under systemd.
 //! - [`alloc_audit`]: the marked allocations of the serving path.
 //! - [`access`]: who can connect, from the owners and modes of the mapped shared memory.
@@ -29,6 +29,7 @@ pub mod metrics;
 pub mod ports;
 pub mod queue;
 pub mod reload;
+pub mod scrape;
 pub mod server;
 pub mod shm;
 pub mod stats;

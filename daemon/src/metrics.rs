@@ -5,7 +5,6 @@
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
 
 use lanecast_schema::protocol::REJECT_REASONS;
 use prometheus_client::collector::Collector;
@@ -14,8 +13,9 @@ use prometheus_client::metrics::counter::ConstCounter;
 use prometheus_client::metrics::gauge::ConstGauge;
 use prometheus_client::metrics::MetricType;
 use prometheus_client::registry::Registry;
-use tracing::{info, warn};
+use tracing::info;
 
+use crate::scrape::{self, Answer};
 use crate::stats::{Histogram, StatusHandle, BUCKET_BOUNDS_NS};
 
 /// The content type of the Prometheus text format 0.0.4.
@@ -147,24 +147,17 @@ pub struct MetricsExporter {
 }
 
 impl MetricsExporter {
-    /// Binds `addr` (an error names it) and serves `/metrics` from `status` on its own thread.
+    /// Binds `addr` (an error names it) and serves `/metrics` from `status` on its own thread
+    /// ([`crate::scrape`]: a bounded set of connections, none held longer than 2 s).
     pub fn spawn(addr: SocketAddr, status: StatusHandle) -> anyhow::Result<Self> {
-        let server = tiny_http::Server::http(addr)
-            .map_err(|e| anyhow::anyhow!("--metrics-addr {addr}: cannot listen there: {e}"))?;
-        let addr = server.server_addr().to_ip().unwrap_or(addr);
+        let (listener, addr) = scrape::bind(addr)?;
         let mut registry = Registry::default();
         registry.register_collector(Box::new(StatusCollector(status)));
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
-        let thread = std::thread::Builder::new().name("lanecastd-metrics".into()).spawn(move || {
-            while !flag.load(Ordering::Relaxed) {
-                match server.recv_timeout(Duration::from_millis(100)) {
-                    Ok(Some(request)) => respond(request, &registry),
-                    Ok(None) => {}
-                    Err(e) => warn!("metrics server: {e}"),
-                }
-            }
-        })?;
+        let thread = std::thread::Builder::new()
+            .name("lanecastd-metrics".into())
+            .spawn(move || scrape::serve(&listener, &flag, || encode(&registry)))?;
         info!("Prometheus metrics on http://{addr}/metrics");
         Ok(Self { stop, thread: Some(thread), addr })
     }
@@ -175,26 +168,15 @@ impl MetricsExporter {
     }
 }
 
-fn respond(request: tiny_http::Request, registry: &Registry) {
-    let response = if request.url() != "/metrics" {
-        tiny_http::Response::from_string("not found: the metrics are at /metrics\n").with_status_code(404)
-    } else {
-        let mut body = String::new();
-        match prometheus_client::encoding::prometheus_text::encode(&mut body, registry) {
-            Ok(()) => {
-                let response = tiny_http::Response::from_string(body);
-                match tiny_http::Header::from_bytes("Content-Type", CONTENT_TYPE) {
-                    Ok(header) => response.with_header(header),
-                    Err(()) => response,
-                }
-            }
-            Err(e) => {
-                tiny_http::Response::from_string(format!("encoding failed: {e}\n")).with_status_code(500)
-            }
-        }
-    };
-    if let Err(e) = request.respond(response) {
-        warn!("metrics server: answering a scrape failed: {e}");
+fn encode(registry: &Registry) -> Answer {
+    let mut body = String::new();
+    match prometheus_client::encoding::prometheus_text::encode(&mut body, registry) {
+        Ok(()) => Answer { status: "200 OK", content_type: CONTENT_TYPE, body },
+        Err(e) => Answer {
+            status: "500 Internal Server Error",
+            content_type: "text/plain; charset=utf-8",
+            body: format!("encoding failed: {e}\n"),
+        },
     }
 }
 

@@ -78,3 +78,55 @@ fn a_taken_metrics_address_stops_startup() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains(&format!("--metrics-addr {addr}")), "stderr: {stderr}");
 }
+
+/// Descriptors the process `pid` holds.
+fn fds(pid: u32) -> usize {
+    std::fs::read_dir(format!("/proc/{pid}/fd")).map_or(0, |d| d.count())
+}
+
+/// Scrapers that stall, flood or never read cost the daemon nothing: with tiny_http, idle
+/// connections each held a thread and a descriptor forever, a huge request line grew its memory,
+/// and a connection that never read its answers blocked every other scrape and the shutdown.
+#[test]
+fn abusive_scrapers_cost_the_daemon_nothing() {
+    let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let mut daemon =
+        Daemon::spawn(&unique_service("metrics-abuse"), &["--metrics-addr", &format!("127.0.0.1:{port}")]);
+    let pid = daemon.child.id();
+    let before = fds(pid);
+    let connect = || TcpStream::connect(("127.0.0.1", port)).unwrap();
+    let idle: Vec<TcpStream> = (0..60)
+        .map(|_| {
+            let mut s = connect();
+            s.write_all(b"GET /metrics HTTP/1.1\r\n").unwrap(); // and never the blank line
+            s
+        })
+        .collect();
+    let mut never_reads = connect();
+    for _ in 0..2000 {
+        if never_reads.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n").is_err() {
+            break;
+        }
+    }
+    let mut huge = connect();
+    huge.set_write_timeout(Some(Duration::from_secs(5))).unwrap();
+    let line = vec![b'a'; 1 << 20];
+    let refused = huge.write_all(b"GET /").and_then(|()| huge.write_all(&line));
+    let mut answer = String::new();
+    let _ = huge.read_to_string(&mut answer);
+    assert!(refused.is_err() || answer.starts_with("HTTP/1.1 431"), "a 1 MiB request line: {answer:.80}");
+
+    assert!(get(port, "/metrics").starts_with("HTTP/1.1 200"), "a scrape among the abusers");
+    assert!(fds(pid) <= before + 33, "{} descriptors, {before} before", fds(pid));
+    let mut client = daemon.client();
+    predict_eventually(&mut client, &[sample_group(1, 1, 0)]);
+
+    // SIGTERM with every abuser still connected: the daemon ends anyway.
+    let _ = std::process::Command::new("kill").args(["-TERM", &pid.to_string()]).status();
+    let start = Instant::now();
+    while daemon.child.try_wait().unwrap().is_none() {
+        assert!(start.elapsed() < Duration::from_secs(20), "lanecastd did not end after SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    drop((idle, never_reads, huge));
+}
