@@ -221,6 +221,13 @@ fn serve() -> anyhow::Result<()> {
     if let Some(cpu) = config.pin_cpu {
         lanecast_engine::pin_current_thread(cpu).context("--pin-cpu")?;
     }
+    if let Some(cpu) = config.worker_cpu {
+        // Tried on a thread of its own first, so the error names the option, not the weights.
+        let pinned = std::thread::spawn(move || lanecast_engine::pin_current_thread(cpu)).join();
+        pinned
+            .map_err(|_| anyhow::anyhow!("--worker-cpu: the trial thread panicked"))?
+            .context("--worker-cpu")?;
+    }
     let opts = EngineOptions {
         max_batch: config.max_batch,
         compute_threads: config.compute_threads.max(1),

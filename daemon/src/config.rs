@@ -97,10 +97,27 @@ impl Default for DaemonConfig {
     }
 }
 
+/// The longest config file read: the sample one is 2 kB, and `/dev/zero` once filled the memory.
+const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+fn read_config(path: &std::path::Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a regular file"));
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)?.take(MAX_CONFIG_BYTES + 1).read_to_string(&mut text)?;
+    if text.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, "longer than 1 MiB"));
+    }
+    Ok(text)
+}
+
 impl DaemonConfig {
     pub fn from_toml_file(path: &std::path::Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| anyhow::anyhow!("reading config file {}: {e}", path.display()))?;
+        let text =
+            read_config(path).map_err(|e| anyhow::anyhow!("reading config file {}: {e}", path.display()))?;
         toml::from_str(&text).map_err(|e| anyhow::anyhow!("config file {}: {e}", path.display()))
     }
 
@@ -181,6 +198,17 @@ impl DaemonConfig {
                 self.max_queue_groups,
                 self.max_groups_per_request
             );
+        }
+        if self.max_batch > self.max_queue_groups {
+            anyhow::bail!(
+                "max_batch {} exceeds max_queue_groups {}: a batch is taken from the queued groups, so \
+                 it can never be larger (and its memory is reserved at start); lower max_batch",
+                self.max_batch,
+                self.max_queue_groups
+            );
+        }
+        if self.worker_cpu.is_some() && self.compute_threads < 2 {
+            anyhow::bail!("worker_cpu pins the compute worker, which only compute_threads = 2 starts");
         }
         // Group slots are indexed with u16 in the queue.
         if self.max_queue_groups > lanecast_schema::MAX_QUEUE_GROUPS {

@@ -240,10 +240,7 @@ fn internal(out: &Prediction, model_version: u64) -> Prediction {
 pub fn load_model(weights: Option<&Path>) -> Result<(Gimtp, WeightsSource, u64), EngineError> {
     match weights {
         Some(path) => {
-            let bytes = std::fs::read(path).map_err(|source| lanecast_model::ModelError::Io {
-                path: path.display().to_string(),
-                source,
-            })?;
+            let bytes = lanecast_model::weights::read_file(path)?;
             let model = Gimtp::from_safetensors_bytes(&bytes)?;
             Ok((model, WeightsSource::File(path.to_path_buf()), fnv1a64(&bytes)))
         }

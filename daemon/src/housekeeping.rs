@@ -17,6 +17,9 @@ use crate::stats::StatusHandle;
 const CLEANUP_PERIOD: Duration = Duration::from_secs(1);
 /// Status record period (the status service promises at least once a second).
 const STATUS_PERIOD: Duration = Duration::from_millis(500);
+/// A serving thread that has not handed over a record for this long is hung or gone: the record
+/// is then no longer published, so probes report the daemon as not answering.
+const SERVING_STALE: Duration = Duration::from_secs(3);
 /// Status readers (`lanecast stats`) the status service admits at once.
 const MAX_STATUS_READERS: usize = 16;
 
@@ -62,12 +65,53 @@ impl Keeper {
         Ok(Self { publisher, _status: status, node })
     }
 
-    fn publish(&self, status: &StatusHandle, started: Instant, warning: &mut RateLimited) {
+    fn publish(
+        &self,
+        status: &StatusHandle,
+        started: Instant,
+        serving: &mut Serving,
+        warning: &mut RateLimited,
+    ) {
         let mut record = status.get();
+        if !serving.alive(record.uptime_ns) {
+            return;
+        }
         record.uptime_ns = started.elapsed().as_nanos() as u64;
         if let Err(e) = self.publisher.send_copy(record) {
             warning.warn(|| format!("publishing status failed: {e:?}"));
         }
+    }
+}
+
+/// Whether the serving thread still hands over records (its own uptime advances).
+struct Serving {
+    stale: Duration,
+    last_uptime_ns: u64,
+    advanced: Instant,
+    stale_reported: bool,
+}
+
+impl Serving {
+    fn new(stale: Duration) -> Self {
+        Self { stale, last_uptime_ns: 0, advanced: Instant::now(), stale_reported: false }
+    }
+
+    fn alive(&mut self, uptime_ns: u64) -> bool {
+        if uptime_ns > self.last_uptime_ns {
+            self.last_uptime_ns = uptime_ns;
+            self.advanced = Instant::now();
+            self.stale_reported = false;
+        }
+        let alive = self.advanced.elapsed() < self.stale;
+        if !alive && !self.stale_reported {
+            self.stale_reported = true;
+            warn!(
+                "the serving thread has not reported for {:?}: the status record is no longer \
+                 published, so probes see this daemon as not answering",
+                self.stale
+            );
+        }
+        alive
     }
 }
 
@@ -92,13 +136,14 @@ impl Housekeeping {
             let mut watchdog = crate::systemd::Watchdog::from_env();
             let mut warning = RateLimited::default();
             let (mut last_status, mut last_cleanup) = (started, started);
-            keeper.publish(&status, started, &mut warning);
+            let mut serving = Serving::new(SERVING_STALE);
+            keeper.publish(&status, started, &mut serving, &mut warning);
             while !flag.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(20));
                 let now = Instant::now();
                 if now.duration_since(last_status) >= STATUS_PERIOD {
                     last_status = now;
-                    keeper.publish(&status, started, &mut warning);
+                    keeper.publish(&status, started, &mut serving, &mut warning);
                 }
                 if let Some(w) = &mut watchdog {
                     w.tick(&status);
@@ -111,7 +156,7 @@ impl Housekeeping {
                     }
                 }
             }
-            keeper.publish(&status, started, &mut warning);
+            keeper.publish(&status, started, &mut serving, &mut warning);
         })?;
         ready_rx.recv().map_err(|_| anyhow::anyhow!("the housekeeping thread died at start"))??;
         Ok(Self { stop, thread: Some(thread) })
@@ -159,4 +204,21 @@ pub struct Warnings {
     pub overloaded: RateLimited,
     pub transport: RateLimited,
     pub model: RateLimited,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The record stamped with a fresh uptime kept a hung or finished serving thread looking
+    /// ready to every probe.
+    #[test]
+    fn a_serving_thread_that_stops_reporting_is_no_longer_published() {
+        let mut serving = Serving::new(Duration::from_millis(300));
+        assert!(serving.alive(0), "just started");
+        assert!(serving.alive(5));
+        std::thread::sleep(Duration::from_millis(400));
+        assert!(!serving.alive(5), "the same record 400 ms later");
+        assert!(serving.alive(6), "a new record");
+    }
 }

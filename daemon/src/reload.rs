@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeBuilder;
 use iceoryx2::port::listener::ListenerWaitError;
@@ -165,11 +165,21 @@ impl Reloader {
     }
 }
 
+/// How long a shutdown waits for a reload in progress (a read of a hung network file can
+/// block for ever; the process then ends without it).
+const STOP_WAIT: Duration = Duration::from_secs(2);
+
 impl Drop for Reloader {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+        let Some(t) = self.thread.take() else { return };
+        let start = Instant::now();
+        while !t.is_finished() && start.elapsed() < STOP_WAIT {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        match t.is_finished() {
+            true => drop(t.join()),
+            false => warn!("a reload is still reading its weights after {STOP_WAIT:?}: stopping without it"),
         }
     }
 }

@@ -9,7 +9,7 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -81,6 +81,29 @@ fn validation_refuses_weights_that_answer_nan() {
     std::fs::remove_file(&path).unwrap();
     let e = format!("{:#}", load(&spec).unwrap_err());
     assert!(e.contains("w.safetensors"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A weights path that is a FIFO or a device is refused at once: reading one blocked the reload
+/// thread for good (every later reload and the shutdown waited on it), or filled the memory.
+#[test]
+fn weights_that_are_no_regular_file_are_refused() {
+    let dir = std::env::temp_dir().join(unique_service("reload-fifo"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("w.safetensors");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let limits = lanecastd::Engine::load(None).unwrap().limits();
+    for path in [fifo, PathBuf::from("/dev/zero"), dir.clone()] {
+        let spec = ReloadSpec { weights: Some(path.clone()), options: EngineOptions::default(), limits };
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || tx.send(load(&spec).map(|_| ()).map_err(|e| format!("{e:#}"))));
+        let result = rx.recv_timeout(Duration::from_secs(30)).expect("the load blocked");
+        let e = result.expect_err("loaded weights from no regular file");
+        assert!(e.contains("not a regular file") && e.contains(&path.display().to_string()), "{e}");
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_lanecastd")).args(["--config", "/dev/zero"]).output();
+    let e = String::from_utf8_lossy(&out.unwrap().stderr).to_string();
+    assert!(e.contains("/dev/zero") && e.contains("not a regular file"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -15,13 +15,14 @@ pub enum ModelError {
     /// A weights file is malformed or does not match the config.
     #[error("weights: {0}")]
     Weights(String),
-    /// Reading or writing a file failed.
-    #[error("io error on {path}: {source}")]
+    /// Reading or writing a file failed. The cause is in the message and not a `source`, so
+    /// an error chain (`{:#}`) does not print it twice.
+    #[error("io error on {path}: {error}")]
     Io {
         /// The file involved.
         path: String,
         /// The underlying error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 

@@ -151,10 +151,7 @@ impl Gimtp {
 
     /// Loads a model for inference from a weights file.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let bytes = std::fs::read(path)
-            .map_err(|source| ModelError::Io { path: path.display().to_string(), source })?;
-        Self::from_safetensors_bytes(&bytes)
+        Self::from_safetensors_bytes(&read_file(path.as_ref())?)
     }
 
     fn load(bytes: &[u8], varmap: Option<&VarMap>) -> Result<Self> {
@@ -283,8 +280,22 @@ impl Gimtp {
         let path = path.as_ref();
         let bytes = self.to_safetensors_bytes(provenance)?;
         std::fs::write(path, bytes)
-            .map_err(|source| ModelError::Io { path: path.display().to_string(), source })
+            .map_err(|error| ModelError::Io { path: path.display().to_string(), error })
     }
+}
+
+/// The bytes of a weights file. Only a regular file is read: a FIFO or a device (`/dev/zero`)
+/// would block a reload forever or fill the memory.
+pub fn read_file(path: &Path) -> Result<Vec<u8>> {
+    let io = |error| ModelError::Io { path: path.display().to_string(), error };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a directory, FIFO or device)",
+        )));
+    }
+    std::fs::read(path).map_err(io)
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String> {
