@@ -71,6 +71,14 @@ pub(crate) fn thread_count(text: &str) -> Result<usize, String> {
     }
 }
 
+/// A count that means nothing at 0 (epochs, clients, seconds per report row).
+pub(crate) fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err("give a whole number of at least 1".into()),
+    }
+}
+
 /// Errors are printed as anyhow prints them, less the backtrace that `RUST_BACKTRACE=1` would add
 /// to every ordinary failure (a bad file, an interrupted run): those are for the user, not a bug.
 fn main() -> std::process::ExitCode {

@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long, value_delimiter = ',')]
     daemon_cpus: Vec<usize>,
     /// Client threads, each its own connection.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = crate::at_least_one)]
     clients: usize,
     /// Requests per second of each client (open loop: sent on schedule, answered or not).
     #[arg(long, default_value_t = 10.0)]
@@ -39,8 +39,8 @@ pub struct Args {
     #[arg(long, default_value_t = 60.0)]
     minutes: f64,
     /// Length of a report row in seconds.
-    #[arg(long, default_value_t = 60)]
-    interval_s: u64,
+    #[arg(long, default_value_t = 60, value_parser = crate::at_least_one)]
+    interval_s: usize,
     /// A request not answered within this is lost.
     #[arg(long, default_value_t = 1000)]
     timeout_ms: u64,
@@ -48,7 +48,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     budget_ms: u64,
     /// Requests each client may have in flight.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = crate::at_least_one)]
     max_in_flight: usize,
     /// Rounds of a full window (max-in-flight requests at once from every client) before the
     /// measured load, not counted: the daemon's deepest queue touches its memory once, so the
@@ -104,7 +104,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         duration: Duration::from_secs_f64(args.minutes * 60.0),
         timeout: Duration::from_millis(args.timeout_ms),
         max_in_flight: args.max_in_flight,
-        interval: Duration::from_secs(args.interval_s.max(1)),
+        interval: Duration::from_secs(args.interval_s as u64),
         cpus: args.cpus.clone(),
         first_stream: 0,
         warmup_rounds: args.warmup_rounds,

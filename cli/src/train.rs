@@ -58,9 +58,9 @@ pub struct ModelArgs {
 /// How to train it.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ScheduleArgs {
-    #[arg(long, default_value_t = 20, value_parser = at_least_one)]
+    #[arg(long, default_value_t = 20, value_parser = crate::at_least_one)]
     pub epochs: usize,
-    #[arg(long, default_value_t = 64, value_parser = at_least_one)]
+    #[arg(long, default_value_t = 64, value_parser = crate::at_least_one)]
     pub batch: usize,
     /// Adam's learning rate (the paper's is 0.01: too high for the profile corpus).
     #[arg(long, default_value_t = TrainOptions::default().learning_rate, value_parser = positive)]
@@ -90,18 +90,11 @@ pub struct ScheduleArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Use at most this many training samples (the first ones after a seeded shuffle).
-    #[arg(long, value_parser = at_least_one)]
+    #[arg(long, value_parser = crate::at_least_one)]
     pub max_samples: Option<usize>,
     /// Train each epoch on a fresh seeded draw of this many training samples (subsampling).
-    #[arg(long, value_parser = at_least_one)]
+    #[arg(long, value_parser = crate::at_least_one)]
     pub samples_per_epoch: Option<usize>,
-}
-
-fn at_least_one(text: &str) -> Result<usize, String> {
-    match text.parse::<usize>() {
-        Ok(n) if n >= 1 => Ok(n),
-        _ => Err("give a whole number of at least 1".into()),
-    }
 }
 
 fn real<T: std::str::FromStr + Into<f64> + Copy>(

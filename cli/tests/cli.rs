@@ -137,6 +137,18 @@ fn train_refuses_options_no_run_can_mean() {
     }
 }
 
+/// A soak with no client sent nothing and once reported success (exit 0).
+#[test]
+fn soak_refuses_counts_of_zero() {
+    for option in ["--clients", "--max-in-flight", "--interval-s"] {
+        let err = fails(
+            &["soak", "--service", "lanecast-cli-no-soak", &format!("{option}=0")],
+            &std::env::temp_dir(),
+        );
+        assert!(err.contains(option) && err.contains("at least 1"), "{option}: {err}");
+    }
+}
+
 /// A reader that leaves early (`lanecast ... | head`) ends the command quietly: it once
 /// panicked in println! with exit code 101.
 #[test]
