@@ -269,18 +269,26 @@ impl Worker {
     fn spawn(net: Arc<Network>, chunk: usize, cpu: Option<usize>) -> Result<Self> {
         let shared = Arc::new(Shared::default());
         let theirs = Arc::clone(&shared);
+        let (pinned_tx, pinned) = std::sync::mpsc::channel();
         let handle = std::thread::Builder::new()
             .name("lanecast-compute".into())
             .spawn(move || {
-                if let Some(cpu) = cpu {
-                    if let Err(e) = crate::pin_current_thread(cpu) {
-                        eprintln!("lanecast-engine: {e}");
-                    }
+                let pin = cpu.map_or(Ok(()), crate::pin_current_thread);
+                let failed = pin.is_err();
+                let _ = pinned_tx.send(pin);
+                if !failed {
+                    let mut scratch = Scratch::new(&net, chunk);
+                    worker_loop(&theirs, &mut scratch);
                 }
-                let mut scratch = Scratch::new(&net, chunk);
-                worker_loop(&theirs, &mut scratch);
             })
             .map_err(|e| EngineError::Worker(format!("cannot start the compute thread: {e}")))?;
+        let pin = pinned
+            .recv()
+            .unwrap_or_else(|_| Err(EngineError::Worker("the compute thread died at start".into())));
+        if let Err(e) = pin {
+            let _ = handle.join();
+            return Err(e);
+        }
         Ok(Self { shared, handle: Some(handle) })
     }
 

@@ -55,3 +55,16 @@ fn a_group_staged_again_after_its_check_is_checked_again() -> TestResult {
     s.run(1)?;
     Ok(())
 }
+
+/// A compute worker that cannot be pinned fails the session: it used to print a line outside
+/// the log and run unpinned.
+#[test]
+fn a_worker_that_cannot_be_pinned_fails_the_session() -> TestResult {
+    let model = Gimtp::from_safetensors_bytes(lanecast_weights::DEFAULT_SAFETENSORS)?;
+    let net = Arc::new(Network::from_model(&model, Isa::detect())?);
+    let opts =
+        SessionOptions { max_batch: 2, threads: 2, worker_cpu: Some(1000), ..SessionOptions::default() };
+    let e = Session::new(net, &opts).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("cpu 1000"), "{e}");
+    Ok(())
+}
