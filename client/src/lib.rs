@@ -15,6 +15,7 @@
 
 mod client;
 mod config;
+mod connection;
 mod error;
 mod frame;
 #[cfg(feature = "json")]
