@@ -94,9 +94,14 @@ impl Connection {
     /// Reads what has arrived and answers a complete (or too long) head; whether to keep it.
     fn progress(&mut self, metrics: &impl Fn() -> Answer) -> bool {
         let mut chunk = [0u8; 1024];
+        // A client may send its request and close its side at once (`nc`): answer it still.
+        let mut closed = false;
         loop {
             match self.stream.read(&mut chunk) {
-                Ok(0) => return false,
+                Ok(0) => {
+                    closed = true;
+                    break;
+                }
                 Ok(n) => self.head.extend_from_slice(&chunk[..n]),
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 Err(_) => return false,
@@ -116,7 +121,7 @@ impl Connection {
             self.send(&method, &answer);
             return false;
         }
-        self.since.elapsed() < IO_TIMEOUT
+        !closed && self.since.elapsed() < IO_TIMEOUT
     }
 
     /// Writes the answer (the body unless `method` is HEAD); the connection is closed after.

@@ -117,6 +117,25 @@ fn abusive_scrapers_cost_the_daemon_nothing() {
     assert!(refused.is_err() || answer.starts_with("HTTP/1.1 431"), "a 1 MiB request line: {answer:.80}");
 
     assert!(get(port, "/metrics").starts_with("HTTP/1.1 200"), "a scrape among the abusers");
+    let mut half_closed = connect();
+    half_closed.write_all(b"GET /metrics HTTP/1.0\r\n\r\n").unwrap();
+    half_closed.shutdown(std::net::Shutdown::Write).unwrap();
+    let mut answer = String::new();
+    half_closed.read_to_string(&mut answer).unwrap();
+    assert!(answer.starts_with("HTTP/1.1 200"), "a request sent with the write side closed: {answer:.80}");
+    for (request, status) in
+        [("POST /metrics HTTP/1.1", "405"), ("HEAD /metrics HTTP/1.1", "200"), ("hello", "400")]
+    {
+        let mut s = connect();
+        write!(s, "{request}\r\n\r\n").unwrap();
+        let mut answer = String::new();
+        s.read_to_string(&mut answer).unwrap();
+        assert!(answer.starts_with(&format!("HTTP/1.1 {status}")), "{request}: {answer:.80}");
+        assert!(
+            request.starts_with("GET") || !answer.contains("lanecast_requests_total"),
+            "{request}: a body"
+        );
+    }
     assert!(fds(pid) <= before + 33, "{} descriptors, {before} before", fds(pid));
     let mut client = daemon.client();
     predict_eventually(&mut client, &[sample_group(1, 1, 0)]);
