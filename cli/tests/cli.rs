@@ -149,6 +149,16 @@ fn soak_refuses_counts_of_zero() {
     }
 }
 
+/// An empty service name is refused as such: probe suggested `lanecastd --service `, which
+/// the daemon refuses.
+#[test]
+fn an_empty_service_name_is_refused() {
+    for command in ["probe", "stats", "reload"] {
+        let err = fails(&[command, "--service", ""], &std::env::temp_dir());
+        assert!(err.contains("the service name is empty"), "{command}: {err}");
+    }
+}
+
 /// A reader that leaves early (`lanecast ... | head`) ends the command quietly: it once
 /// panicked in println! with exit code 101.
 #[test]

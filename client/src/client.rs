@@ -94,6 +94,7 @@ impl Client {
     /// Connects to the daemon serving `config.service`; fails with [`ClientError::NoDaemon`]
     /// when none does.
     pub fn connect(config: ClientConfig) -> Result<Self, ClientError> {
+        crate::config::check_service(&config.service)?;
         if config.max_groups_per_request > MAX_QUEUE_GROUPS {
             return Err(ClientError::BadRequest(format!(
                 "max groups per request {}: a daemon serves at most {MAX_QUEUE_GROUPS} groups per request",

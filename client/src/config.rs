@@ -85,3 +85,13 @@ impl ClientConfig {
         &self.service
     }
 }
+
+/// Refuses an empty service name, which no daemon serves (the default is [`DEFAULT_SERVICE`]).
+pub(crate) fn check_service(base: &str) -> Result<(), crate::ClientError> {
+    match base.is_empty() {
+        true => Err(crate::ClientError::BadRequest(format!(
+            "the service name is empty (lanecastd serves '{DEFAULT_SERVICE}' unless told otherwise)"
+        ))),
+        false => Ok(()),
+    }
+}

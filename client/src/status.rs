@@ -29,6 +29,7 @@ pub fn read_status_with(
     iceoryx2_config_file: Option<&std::path::Path>,
     timeout: Duration,
 ) -> Result<DaemonStatus, ClientError> {
+    crate::config::check_service(base)?;
     let no_daemon = |reason: Unserved| ClientError::NoDaemon { service: base.to_string(), reason };
     let config = iceoryx2_config(iceoryx2_config_file).map_err(|e| ClientError::BadRequest(e.to_string()))?;
     let node = NodeBuilder::new()
