@@ -88,15 +88,24 @@ struct Serving {
     stale: Duration,
     last_uptime_ns: u64,
     advanced: Instant,
+    checked: Instant,
     stale_reported: bool,
 }
 
 impl Serving {
     fn new(stale: Duration) -> Self {
-        Self { stale, last_uptime_ns: 0, advanced: Instant::now(), stale_reported: false }
+        let now = Instant::now();
+        Self { stale, last_uptime_ns: 0, advanced: now, checked: now, stale_reported: false }
     }
 
     fn alive(&mut self, uptime_ns: u64) -> bool {
+        let now = Instant::now();
+        // This thread was not running either (the process was stopped, or starved): the serving
+        // thread gets the same grace as at start, or every SIGCONT would report it hung.
+        if now.duration_since(self.checked) > self.stale / 2 {
+            self.advanced = now;
+        }
+        self.checked = now;
         if uptime_ns > self.last_uptime_ns {
             self.last_uptime_ns = uptime_ns;
             self.advanced = Instant::now();
@@ -214,11 +223,17 @@ mod tests {
     /// ready to every probe.
     #[test]
     fn a_serving_thread_that_stops_reporting_is_no_longer_published() {
-        let mut serving = Serving::new(Duration::from_millis(300));
+        let mut serving = Serving::new(Duration::from_millis(1000));
         assert!(serving.alive(0), "just started");
         assert!(serving.alive(5));
-        std::thread::sleep(Duration::from_millis(400));
-        assert!(!serving.alive(5), "the same record 400 ms later");
+        for _ in 0..12 {
+            std::thread::sleep(Duration::from_millis(100));
+            serving.alive(5);
+        }
+        assert!(!serving.alive(5), "the same record 1.2 s later");
         assert!(serving.alive(6), "a new record");
+        // A pause of the checks themselves (SIGSTOP of the whole process) is no hang.
+        std::thread::sleep(Duration::from_millis(1100));
+        assert!(serving.alive(6), "the first check after a pause");
     }
 }

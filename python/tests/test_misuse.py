@@ -17,6 +17,9 @@ from conftest import Daemon, unique_service
 
 
 def test_ctrl_c_interrupts_a_wait_and_leaves_the_client_usable(example_group):
+    # Python's own Ctrl-C handler, as in a terminal: a background job (CI) starts with SIGINT
+    # ignored, and Python then installs none.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     d = Daemon(unique_service("sigint"))
     client = lanecast.Client(d.service, max_in_flight=1)
     try:
@@ -31,6 +34,7 @@ def test_ctrl_c_interrupts_a_wait_and_leaves_the_client_usable(example_group):
             # With max_in_flight=1 a request left in flight would make this a LimitError.
             assert client.predict(example_group, timeout_s=20.0).ok.all()
     finally:
+        signal.signal(signal.SIGINT, previous)
         d.process.send_signal(signal.SIGCONT)
         d.stop()
 
