@@ -202,6 +202,7 @@ fn serve() -> anyhow::Result<()> {
     // so a SIGTERM during start-up (model loading, ports) stops the daemon cleanly once it runs
     // instead of killing it. Nothing can be pending yet: without handlers it would have killed us.
     let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    let terminate = crate::reload::catch_termination()?;
     // Likewise SIGHUP (reload) from the start, so it never kills the daemon.
     let sighup = crate::reload::catch_sighup()?;
     tracing_subscriber::fmt()
@@ -279,7 +280,7 @@ fn serve() -> anyhow::Result<()> {
         config.service,
         server.status().model_version
     ));
-    server.run()?;
+    server.run(&terminate)?;
     crate::systemd::stopping();
     drop((reloader, metrics));
     info!("lanecastd stopped");

@@ -92,6 +92,17 @@ pub fn catch_sighup() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
+/// Installs flags for SIGINT and SIGTERM beside iceoryx2's handlers (signal-hook calls them
+/// too): from now on either sets the returned flag, which nothing else clears.
+pub fn catch_termination() -> anyhow::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, flag.clone())
+            .map_err(|e| anyhow::anyhow!("installing the SIGINT/SIGTERM handlers: {e}"))?;
+    }
+    Ok(flag)
+}
+
 impl Reloader {
     /// Starts the reload thread, listening on the reload event service of `base` and to
     /// `sighup`.

@@ -10,6 +10,7 @@
 //! warm-up apart from the marked calls in [`crate::alloc_audit`].
 
 use anyhow::Context;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2_bb_posix::signal::SignalHandler;
@@ -149,9 +150,11 @@ impl Server {
         })
     }
 
-    /// Serves until SIGINT or SIGTERM.
-    pub fn run(&mut self) -> anyhow::Result<()> {
-        self.run_until(SignalHandler::termination_requested);
+    /// Serves until SIGINT or SIGTERM: `terminate` ([`crate::reload::catch_termination`]) or
+    /// iceoryx2's record of the last signal, which iceoryx2 itself clears whenever it zeroes new
+    /// shared memory, so a SIGTERM landing just before that was lost and the daemon kept serving.
+    pub fn run(&mut self, terminate: &AtomicBool) -> anyhow::Result<()> {
+        self.run_until(|| terminate.load(Ordering::Relaxed) || SignalHandler::termination_requested());
         info!("termination requested: shutting down");
         Ok(())
     }
