@@ -86,12 +86,7 @@ impl ClientConfig {
     }
 }
 
-/// Refuses an empty service name, which no daemon serves (the default is [`DEFAULT_SERVICE`]).
+/// Refuses a service name no daemon serves (the schema's rule).
 pub(crate) fn check_service(base: &str) -> Result<(), crate::ClientError> {
-    match base.is_empty() {
-        true => Err(crate::ClientError::BadRequest(format!(
-            "the service name is empty (lanecastd serves '{DEFAULT_SERVICE}' unless told otherwise)"
-        ))),
-        false => Ok(()),
-    }
+    lanecast_schema::check_base_name(base).map_err(|e| crate::ClientError::BadRequest(e.to_string()))
 }

@@ -188,9 +188,7 @@ impl DaemonConfig {
                 self.compute_threads
             );
         }
-        if self.service.is_empty() {
-            anyhow::bail!("service name must not be empty");
-        }
+        lanecast_schema::check_base_name(&self.service)?;
         if self.max_queue_groups < self.max_groups_per_request {
             anyhow::bail!(
                 "max_queue_groups {} is smaller than max_groups_per_request {}: no full request could \
@@ -248,6 +246,8 @@ mod tests {
         assert!(DaemonConfig { max_nodes: Some(64), ..Default::default() }.check().is_err());
         assert_eq!(DaemonConfig { max_queue_delay_ms: 0, ..Default::default() }.max_queue_delay(), None);
         assert!(DaemonConfig { compute_threads: 3, ..Default::default() }.check().is_err());
+        let unnamed = DaemonConfig { service: String::new(), ..Default::default() }.check();
+        assert!(unnamed.is_err_and(|e| e.to_string().contains("the service name is empty")));
         assert!(DaemonConfig { overload_delay_ms: 101, ..Default::default() }.check().is_err());
         let no_limit = DaemonConfig { max_queue_delay_ms: 0, overload_delay_ms: 500, ..Default::default() };
         assert!(no_limit.check().is_ok());

@@ -121,8 +121,10 @@ unsafe fn service_name(service: *const c_char) -> Result<String, i32> {
     }
     // SAFETY: the caller passes a NUL-terminated string.
     match unsafe { CStr::from_ptr(service) }.to_str() {
-        Ok("") => Err(set_error(LANECAST_E_ARGUMENT, "service name is empty (NULL means the default)")),
-        Ok(s) => Ok(s.to_string()),
+        Ok(s) => match lanecast_schema::check_base_name(s) {
+            Ok(()) => Ok(s.to_string()),
+            Err(e) => Err(set_error(LANECAST_E_ARGUMENT, &format!("{e}; NULL means the default"))),
+        },
         Err(_) => Err(set_error(LANECAST_E_ARGUMENT, "service name is not UTF-8")),
     }
 }

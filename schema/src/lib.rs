@@ -17,7 +17,8 @@ pub use group::{
 pub use lanecast_vocab::{slot, VehicleClass, N_LATERAL, N_LONGITUDINAL, N_MODES, N_NODES, N_SLOTS};
 pub use prediction::{Gaussian2, ModeTrajectory, Prediction, ResponseHeader, ResponseStatus, Status, Timing};
 pub use service::{
-    reload_service_name, request_service_name, status_service_name, wake_service_name, DEFAULT_SERVICE,
+    check_base_name, reload_service_name, request_service_name, status_service_name, wake_service_name,
+    ServiceNameError, DEFAULT_SERVICE,
 };
 pub use validate::{ModelLimits, ValidationError};
 
