@@ -63,8 +63,8 @@ pub enum FrameError {
     NotAfterLast { timestamp_ns: u64, last_ns: u64 },
     #[error("track id {id} appears twice in the tick at {timestamp_ns} ns")]
     DuplicateId { id: u64, timestamp_ns: u64 },
-    #[error("track id 0 in the tick at {timestamp_ns} ns: 0 marks an empty slot")]
-    ZeroId { timestamp_ns: u64 },
+    #[error("object {index} of the tick at {timestamp_ns} ns has track id 0, which marks an empty slot")]
+    ZeroId { index: usize, timestamp_ns: u64 },
 }
 
 /// Keeps the ticks of the last `history_len + kinematics::WINDOW - 1` sample periods (the
@@ -95,11 +95,11 @@ impl FrameBuilder {
         if let Some(last) = self.ticks.back().filter(|last| timestamp_ns <= last.timestamp_ns) {
             return Err(FrameError::NotAfterLast { timestamp_ns, last_ns: last.timestamp_ns });
         }
+        if let Some(index) = objects.iter().position(|o| o.id == 0) {
+            return Err(FrameError::ZeroId { index, timestamp_ns });
+        }
         let mut ids: Vec<u64> = objects.iter().map(|o| o.id).collect();
         ids.sort_unstable();
-        if ids.first() == Some(&0) {
-            return Err(FrameError::ZeroId { timestamp_ns });
-        }
         if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
             return Err(FrameError::DuplicateId { id: w[0], timestamp_ns });
         }
@@ -407,7 +407,11 @@ mod tests {
                 vec![car(2, 20.0, 0), car(1, 6.0, 0), car(2, -20.0, 0)],
                 FrameError::DuplicateId { id: 2, timestamp_ns: 200_001_000 },
             ),
-            (200_001_000, vec![car(0, 6.0, 0)], FrameError::ZeroId { timestamp_ns: 200_001_000 }),
+            (
+                200_001_000,
+                vec![car(1, 6.0, 0), car(0, 26.0, 0)],
+                FrameError::ZeroId { index: 1, timestamp_ns: 200_001_000 },
+            ),
         ];
         for (t, objects, want) in refused {
             assert_eq!(fb.push_tick(t, &objects), Err(want));

@@ -9,7 +9,19 @@ use pyo3::prelude::*;
 
 use crate::group_error;
 
-/// An array argument as `f32` (any numeric dtype or nested list), or a `GroupError` naming it.
+/// An array argument as `T`, cast by numpy from any numeric dtype or nested list, or a
+/// `GroupError` naming it.
+fn array<'py, T: numpy::Element, D: Dimension + 'py>(
+    name: &str,
+    a: &Bound<'py, PyAny>,
+) -> PyResult<PyArrayLike<'py, T, D, AllowTypeChange>>
+where
+    for<'a> PyArrayLike<'py, T, D, AllowTypeChange>: FromPyObject<'a, 'py, Error = PyErr>,
+{
+    a.extract().map_err(|e: PyErr| not_an_array(a.py(), name, D::NDIM, &e))
+}
+
+/// An array argument as `f32`.
 pub(crate) fn floats<'py, D: Dimension + 'py>(
     name: &str,
     a: &Bound<'py, PyAny>,
@@ -17,7 +29,7 @@ pub(crate) fn floats<'py, D: Dimension + 'py>(
 where
     for<'a> PyArrayLike<'py, f32, D, AllowTypeChange>: FromPyObject<'a, 'py, Error = PyErr>,
 {
-    a.extract().map_err(|e: PyErr| not_an_array(a.py(), name, D::NDIM, &e))
+    array(name, a)
 }
 
 /// Integer element types of the arguments, with the values they hold.
@@ -41,7 +53,8 @@ whole!(u8: "a whole number from 0 to 255", i32: "a whole number from -2^31 to 2^
 
 /// An integer array argument, refused with a `GroupError` naming the entry unless every value
 /// is exactly a `T`: numpy's own cast would wrap -1 to 2^64 - 1 and 256 to 0, and truncate
-/// 1.9 to 1.
+/// 1.9 to 1. It is cast twice: the `f64` copy shows those values, the `T` one keeps ids past
+/// 2^53 exact.
 pub(crate) fn whole<'py, T: Whole, D: Dimension + 'py>(
     name: &str,
     a: &Bound<'py, PyAny>,
@@ -50,17 +63,13 @@ where
     for<'a> PyArrayLike<'py, T, D, AllowTypeChange>: FromPyObject<'a, 'py, Error = PyErr>,
     for<'a> PyArrayLike<'py, f64, D, AllowTypeChange>: FromPyObject<'a, 'py, Error = PyErr>,
 {
-    let py = a.py();
-    let cast: PyArrayLike<'py, T, D, AllowTypeChange> =
-        a.extract().map_err(|e: PyErr| not_an_array(py, name, D::NDIM, &e))?;
-    let wide: PyArrayLike<'py, f64, D, AllowTypeChange> =
-        a.extract().map_err(|e: PyErr| not_an_array(py, name, D::NDIM, &e))?;
+    let (cast, wide) = (array::<T, D>(name, a)?, array::<f64, D>(name, a)?);
     let (cast_view, wide_view) = (cast.as_array(), wide.as_array());
     let bad = cast_view.indexed_iter().zip(wide_view.iter()).find(|((_, v), w)| v.to_f64() != **w);
     if let Some(((at, _), w)) = bad {
         let at = format!("{at:?}");
         let at = at.trim_start_matches('(').trim_end_matches(')');
-        return Err(group_error(py, format!("{name}[{at}] = {w}: want {}", T::RANGE)));
+        return Err(group_error(a.py(), format!("{name}[{at}] = {w}: want {}", T::RANGE)));
     }
     drop(cast_view);
     Ok(cast)

@@ -268,9 +268,6 @@ impl FrameBuilder {
         let classes = classes.as_ref().map(|a| check_len(py, "classes", a.as_array(), n)).transpose()?;
         let mut objects = Vec::with_capacity(n);
         for i in 0..n {
-            if ids[i] == 0 {
-                return Err(group_error(py, format!("ids[{i}] is 0: track ids must be non-zero")));
-            }
             let class_code = classes.map_or(0, |c| c[i]);
             let class = VehicleClass::from_index(class_code).ok_or_else(|| {
                 group_error(py, format!("classes[{i}] = {class_code}: use 0 car, 1 truck, 2 motorcycle"))

@@ -92,6 +92,7 @@ def test_the_frame_builder_refuses_ticks_it_cannot_place():
         (0.5, [1], "not after the last one"),
         (float("nan"), [1], "give a finite time"),
         (1.2, [1, 1], "track id 1 appears twice"),
+        (1.2, [1, 0], "object 1 of the tick .* has track id 0"),
         (1.2, [-1], "ids.*-1"),
         (1.2, np.array([-1]), r"ids\[0\] = -1"),
     ]
