@@ -8,6 +8,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use lanecast_client::{Client, ClientConfig, ClientError};
 
+use crate::interrupt::Interrupt;
+
 /// How long a freshly started daemon may take to load its model and open the service.
 const START_TIMEOUT: Duration = Duration::from_secs(60);
 
@@ -38,11 +40,13 @@ impl Drop for OwnedDaemon {
     }
 }
 
-/// How to start a daemon when none serves: extra flags, and CPUs to pin it to.
+/// How to start a daemon when none serves: extra flags, CPUs to pin it to, and the Ctrl-C that
+/// gives up waiting for it.
 #[derive(Debug, Clone, Default)]
 pub struct Start {
     pub args: Vec<String>,
     pub cpus: Vec<usize>,
+    pub interrupt: Option<Interrupt>,
 }
 
 /// Connects to the daemon serving `config`'s service, starting `lanecastd` (with `start`) first
@@ -76,16 +80,25 @@ pub fn connect_or_start(
     }
     let child = command.spawn().with_context(|| format!("starting {}", exe.display()))?;
     let mut owned = OwnedDaemon { child };
-    let client = wait_until_serving(config, &mut owned)?;
+    let client = wait_until_serving(config, &mut owned, start.interrupt.as_ref())?;
     Ok((client, Some(owned)))
 }
 
-fn wait_until_serving(config: &ClientConfig, daemon: &mut OwnedDaemon) -> anyhow::Result<Client> {
+fn wait_until_serving(
+    config: &ClientConfig,
+    daemon: &mut OwnedDaemon,
+    interrupt: Option<&Interrupt>,
+) -> anyhow::Result<Client> {
     let start = Instant::now();
     loop {
         match Client::connect(config.clone()) {
             Ok(client) => return Ok(client),
             Err(ClientError::NoDaemon { .. }) if start.elapsed() < START_TIMEOUT => {
+                // Dropping the daemon on the way out stops it.
+                anyhow::ensure!(
+                    !interrupt.is_some_and(Interrupt::requested),
+                    "interrupted while lanecastd started"
+                );
                 if let Some(status) = daemon.child.try_wait()? {
                     anyhow::bail!("lanecastd exited during start-up ({status}); its log is above");
                 }

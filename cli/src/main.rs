@@ -5,6 +5,7 @@ mod calibrate;
 mod daemon;
 mod demo;
 mod eval;
+mod interrupt;
 mod plot;
 mod predict;
 mod preprocess;

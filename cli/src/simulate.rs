@@ -6,7 +6,6 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2_bb_posix::signal::SignalHandler;
 use lanecast_data::sim::{simulate_many, total_frames, Profile, Sensor, SimConfig, SimSummary};
 use lanecast_data::DataError;
 
@@ -108,12 +107,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let (done, stop) = (AtomicU64::new(0), AtomicBool::new(false));
     let start = Instant::now();
     let mut bar = crate::progress::bar("frames simulated")?;
-    let _ = SignalHandler::last_signal(); // Ctrl-C now stops the recordings in progress cleanly
+    let interrupt = crate::interrupt::Interrupt::catch()?; // Ctrl-C stops the recordings cleanly
     let summaries = std::thread::scope(|scope| {
         let work = scope.spawn(|| simulate_many(&configs, &args.out, jobs, &done, &stop));
         while !work.is_finished() {
             bar.set(done.load(Ordering::Relaxed), total);
-            if SignalHandler::termination_requested() {
+            if interrupt.requested() {
                 stop.store(true, Ordering::Relaxed);
             }
             std::thread::sleep(Duration::from_millis(200));

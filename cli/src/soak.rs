@@ -6,11 +6,11 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2_bb_posix::signal::SignalHandler;
 use lanecast_client::{ClientConfig, WaitStrategy};
 use lanecast_load::{probe, LoadConfig, Report, Row};
 
 use crate::daemon::{connect_or_start, Start};
+use crate::interrupt::Interrupt;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -82,7 +82,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(path) = &args.iceoryx2_config {
         client = client.iceoryx2_config(path);
     }
-    let start = Start { args: args.daemon_args.clone(), cpus: args.daemon_cpus.clone() };
+    // Ctrl-C from here on stops the load, or the wait for the daemon, instead of the process.
+    let interrupt = Interrupt::catch()?;
+    let start = Start {
+        args: args.daemon_args.clone(),
+        cpus: args.daemon_cpus.clone(),
+        interrupt: Some(interrupt.clone()),
+    };
     let (probe_client, owned) = connect_or_start(
         &client.clone().max_groups_per_request(args.groups),
         args.daemon.as_deref(),
@@ -123,10 +129,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.max_in_flight
     );
     println!("{}", Row::HEADER);
-    let _ = SignalHandler::last_signal(); // Ctrl-C now stops the load instead of the process
-    let report = lanecast_load::run_until(&config, pid, SignalHandler::termination_requested, |row| {
-        println!("{}", row.line())
-    });
+    let report =
+        lanecast_load::run_until(&config, pid, || interrupt.requested(), |row| println!("{}", row.line()));
     println!("{}", "-".repeat(Row::HEADER.len()));
     println!("{}", report.total.line());
     let after = pid.map(|pid| shm_files_settle(pid, report.daemon_before.map(|s| s.shm_files)));

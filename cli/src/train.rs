@@ -1,12 +1,10 @@
 //! `lanecast train`: GIMTP on a sample cache, checkpoints and a CSV log in `--out`.
 
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
-use std::ops::ControlFlow;
-
 use anyhow::Context;
-use iceoryx2_bb_posix::signal::SignalHandler;
 use indicatif::{ProgressBar, ProgressStyle};
 use lanecast_data::{DataError, MappedCache, Sample, Split};
 use lanecast_model::{GimtpConfig, LossConfig};
@@ -187,7 +185,7 @@ pub fn train_with_progress(
     val: &(impl SampleSource + ?Sized),
     opts: &TrainOptions,
 ) -> anyhow::Result<TrainSummary> {
-    let _ = SignalHandler::last_signal(); // installs the handler, forgets older signals
+    let interrupt = crate::interrupt::Interrupt::catch()?;
     let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} {msg} eta {eta}")
@@ -213,7 +211,7 @@ pub fn train_with_progress(
                 );
             }),
         }
-        if SignalHandler::termination_requested() {
+        if interrupt.requested() {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())

@@ -1,7 +1,9 @@
 //! `lanecast demo` end to end: a real lanecastd process, real shared memory, a simulated
-//! recording streamed through the frame builder.
+//! recording streamed through the frame builder. And Ctrl-C in `lanecast soak`, which also starts
+//! its own daemon.
 #![allow(clippy::unwrap_used)]
 
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -121,4 +123,39 @@ fn negative_speed_is_refused_with_a_message() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success());
     assert!(stderr.contains("invalid value '-1' for '--speed <SPEED>': -1 is not allowed"), "{stderr}");
+}
+
+/// Ctrl-C stops `lanecast soak` at once, while it waits for the daemon it started as during the
+/// load, and it exits non-zero, stopping that daemon. A Ctrl-C during the daemon's start-up was
+/// once forgotten, and the soak ran its full time.
+#[test]
+fn ctrl_c_stops_a_soak() {
+    for (stage, after_line) in [("start-up", "starting "), ("load", "soak: ")] {
+        let service = format!("lcsoak-ctrl-c-{stage}-{}", std::process::id());
+        let mut soak = Command::new(env!("CARGO_BIN_EXE_lanecast"))
+            .args(["soak", "--minutes", "1", "--clients", "1", "--rate", "10", "--groups", "1"])
+            .args(["--service", &service, "--daemon", lanecastd().to_str().unwrap()])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = std::io::BufReader::new(soak.stdout.take().unwrap()).lines();
+        assert!(
+            lines.by_ref().map_while(Result::ok).any(|l| l.starts_with(after_line)),
+            "{stage}: no line '{after_line}...'"
+        );
+        assert!(Command::new("kill").args(["-INT", &soak.id().to_string()]).status().unwrap().success());
+        let start = Instant::now();
+        while soak.try_wait().unwrap().is_none() && start.elapsed() < Duration::from_secs(30) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let running = soak.try_wait().unwrap().is_none();
+        let _ = soak.kill();
+        let output = soak.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!running, "{stage}: the soak still ran 30 s after its Ctrl-C");
+        assert!(!output.status.success() && stderr.contains("interrupted"), "{stage}: {stderr}");
+        assert!(Client::connect(ClientConfig::new().service(&service)).is_err(), "{stage}: daemon left");
+    }
 }
