@@ -67,30 +67,51 @@ pub enum FrameError {
     ZeroId { index: usize, timestamp_ns: u64 },
 }
 
+/// Why [`FrameBuilder::build`] has no group for a target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum TargetError {
+    #[error("target {0} is not in the current tick")]
+    NotSeen(u64),
+    #[error(
+        "target {0} has no velocity yet: it needs a second sighting within the last {window} sample periods",
+        window = kinematics::WINDOW
+    )]
+    NotConfirmed(u64),
+}
+
+/// Grid steps a builder can hold: the longest history and the estimator's window before it.
+const GRID: usize = T_MAX + kinematics::WINDOW - 1;
+
 /// Keeps the ticks of the last `history_len + kinematics::WINDOW - 1` sample periods (the
 /// history plus the estimator's window before it) and builds vehicle groups for chosen targets.
+/// The grid of a group ends at the newest tick and steps back one sample period at a time; each
+/// grid step takes the tick nearest its time among those less than half a period from it (the
+/// later one on a tie), so a tracker may tick at any rate, on or off the grid, and the positions
+/// of a 10 or 25 Hz tracker are those a 5 Hz one would give.
 #[derive(Debug, Clone)]
 pub struct FrameBuilder {
     config: FrameBuilderConfig,
     ticks: VecDeque<Tick>,
+    /// For each grid step back from the newest tick (0 is the newest), the index of its tick.
+    grid: [Option<usize>; GRID],
 }
 
 impl FrameBuilder {
     pub fn new(mut config: FrameBuilderConfig) -> Self {
         config.history_len = config.history_len.clamp(1, T_MAX);
         config.sample_period_ns = config.sample_period_ns.max(1);
-        Self { config, ticks: VecDeque::with_capacity(Self::capacity(&config)) }
+        Self { config, ticks: VecDeque::with_capacity(Self::steps(&config)), grid: [None; GRID] }
     }
 
     /// Grid steps kept: the history and the `kinematics::WINDOW - 1` before its first step,
     /// whose positions the first step's velocity is estimated from.
-    fn capacity(config: &FrameBuilderConfig) -> usize {
+    fn steps(config: &FrameBuilderConfig) -> usize {
         config.history_len + kinematics::WINDOW - 1
     }
 
     /// Adds the objects seen at one tick. Ticks must come in time order, each with distinct
-    /// non-zero track ids. A tick on the grid step of the last one (less than half a sample
-    /// period after it) replaces it; ticks older than the kept steps fall out.
+    /// non-zero track ids; a refused tick changes nothing. Ticks older than the kept steps
+    /// fall out.
     pub fn push_tick(&mut self, timestamp_ns: u64, objects: &[TrackedObject]) -> Result<(), FrameError> {
         if let Some(last) = self.ticks.back().filter(|last| timestamp_ns <= last.timestamp_ns) {
             return Err(FrameError::NotAfterLast { timestamp_ns, last_ns: last.timestamp_ns });
@@ -98,37 +119,48 @@ impl FrameBuilder {
         if let Some(index) = objects.iter().position(|o| o.id == 0) {
             return Err(FrameError::ZeroId { index, timestamp_ns });
         }
-        let mut ids: Vec<u64> = objects.iter().map(|o| o.id).collect();
-        ids.sort_unstable();
-        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
-            return Err(FrameError::DuplicateId { id: w[0], timestamp_ns });
+        let mut objects = objects.to_vec();
+        objects.sort_unstable_by_key(|o| o.id);
+        if let Some(w) = objects.windows(2).find(|w| w[0].id == w[1].id) {
+            return Err(FrameError::DuplicateId { id: w[0].id, timestamp_ns });
         }
-        if self.ticks.back().is_some_and(|last| self.offset(last, timestamp_ns) == 0) {
-            self.ticks.pop_back();
-        }
-        self.ticks.push_back(Tick { timestamp_ns, objects: objects.to_vec() });
-        let oldest = 1 - Self::capacity(&self.config) as i64;
-        while self.ticks.front().is_some_and(|t| self.offset(t, timestamp_ns) < oldest) {
+        self.ticks.push_back(Tick { timestamp_ns, objects });
+        let steps = Self::steps(&self.config);
+        while self.ticks.front().is_some_and(|t| self.step_of(t, timestamp_ns) >= steps) {
             self.ticks.pop_front();
         }
+        self.place_on_grid();
         Ok(())
     }
 
-    /// Grid steps from `now` back to `tick` (0 or negative).
-    fn offset(&self, tick: &Tick, now: u64) -> i64 {
-        steps_between(tick.timestamp_ns, now, self.config.sample_period_ns)
+    /// The grid step of `tick` for a grid ending at `now`: k when `now - tick` lies in
+    /// `[k - 1/2, k + 1/2)` sample periods.
+    fn step_of(&self, tick: &Tick, now: u64) -> usize {
+        let period = u128::from(self.config.sample_period_ns);
+        let k = (2 * u128::from(now - tick.timestamp_ns) + period) / (2 * period);
+        usize::try_from(k).unwrap_or(usize::MAX)
+    }
+
+    fn place_on_grid(&mut self) {
+        self.grid = [None; GRID];
+        let Some(now) = self.ticks.back().map(|t| t.timestamp_ns) else { return };
+        let period = u128::from(self.config.sample_period_ns);
+        let mut nearest = [u128::MAX; GRID];
+        // Newest first, so that of two ticks as near the later one stays.
+        for (index, tick) in self.ticks.iter().enumerate().rev() {
+            let k = self.step_of(tick, now);
+            let off = u128::from(now - tick.timestamp_ns).abs_diff(k as u128 * period);
+            if k < GRID && off < nearest[k] {
+                (nearest[k], self.grid[k]) = (off, Some(index));
+            }
+        }
     }
 
     /// History steps of a group built now (at most `history_len`): the grid steps from the
-    /// oldest tick held to the current one, a step without a tick included.
+    /// oldest one held to the current one, a step without a tick included.
     pub fn len(&self) -> usize {
-        match (self.ticks.front(), self.ticks.back()) {
-            (Some(first), Some(now)) => {
-                let span = 1 - self.offset(first, now.timestamp_ns);
-                usize::try_from(span).unwrap_or(usize::MAX).min(self.config.history_len)
-            }
-            _ => 0,
-        }
+        let held = self.grid.iter().rposition(Option::is_some);
+        held.map_or(0, |k| (k + 1).min(self.config.history_len))
     }
 
     pub fn is_empty(&self) -> bool {
@@ -139,39 +171,34 @@ impl FrameBuilder {
     /// tick, so that every step of a group has the velocity the training data would have
     /// (`history_len + 4` steps).
     pub fn is_full(&self) -> bool {
-        let Some(now) = self.ticks.back() else { return false };
-        let mut held = [false; T_MAX + kinematics::WINDOW];
-        let oldest = 1 - Self::capacity(&self.config) as i64;
-        for t in &self.ticks {
-            let k = self.offset(t, now.timestamp_ns);
-            held[(k - oldest) as usize] = true;
-        }
-        held[..Self::capacity(&self.config)].iter().all(|&h| h)
+        self.grid[..Self::steps(&self.config)].iter().all(Option::is_some)
     }
 
     pub fn clear(&mut self) {
         self.ticks.clear();
+        self.grid = [None; GRID];
     }
 
-    /// Track ids chosen for the 9 nodes at the current tick (0 for an empty slot), or `None`
-    /// when the target is not seen (or not yet confirmed) at the current tick.
-    pub fn assign_slots(&self, target_id: u64) -> Option<[u64; N_NODES]> {
-        let now = self.ticks.len().checked_sub(1)?;
+    /// Track ids chosen for the 9 nodes at the current tick (0 for an empty slot).
+    pub fn assign_slots(&self, target_id: u64) -> Result<[u64; N_NODES], TargetError> {
+        let now = &self.ticks.back().ok_or(TargetError::NotSeen(target_id))?.objects;
+        let target = object(now, target_id).ok_or(TargetError::NotSeen(target_id))?;
         let confirmed: Vec<TrackedObject> =
-            self.ticks[now].objects.iter().filter(|o| self.velocity(o.id, now).is_some()).copied().collect();
-        let target = confirmed.iter().find(|o| o.id == target_id)?;
-        Some(assign_slots(target, &confirmed, self.config.max_range_m))
+            now.iter().filter(|o| self.velocity(o.id, 0).is_some()).copied().collect();
+        if !confirmed.iter().any(|o| o.id == target_id) {
+            return Err(TargetError::NotConfirmed(target_id));
+        }
+        Ok(assign_slots(target, &confirmed, self.config.max_range_m))
     }
 
     /// The group of `target_id` over the history, oldest first, one step per sample period
-    /// ending at the current tick: each step holds the last tick on its grid step, and a step
-    /// without a tick is absent, at its grid time. `None` when the target is not seen (or not
-    /// confirmed) at the current tick. Steps where the target is missing stay absent (the daemon
-    /// rejects such a group with a reason); a shorter history than the model's T is rejected
-    /// too, so callers usually wait for [`FrameBuilder::is_full`].
-    pub fn build(&self, target_id: u64, stream_id: u64, sequence: u64) -> Option<VehicleGroup> {
+    /// ending at the current tick; a grid step without a tick is absent, at its grid time.
+    /// Steps where the target is missing stay absent (the daemon rejects such a group with a
+    /// reason); a shorter history than the model's T is rejected too, so callers usually wait
+    /// for [`FrameBuilder::is_full`].
+    pub fn build(&self, target_id: u64, stream_id: u64, sequence: u64) -> Result<VehicleGroup, TargetError> {
         let node_ids = self.assign_slots(target_id)?;
-        let now = self.ticks.back()?.timestamp_ns;
+        let now = self.ticks.back().map_or(0, |t| t.timestamp_ns);
         let steps = self.len();
         let mut group = VehicleGroup {
             stream_id,
@@ -182,69 +209,58 @@ impl FrameBuilder {
             n_steps: steps as u32,
             ..VehicleGroup::default()
         };
-        let mut held = [None; T_MAX];
-        for (index, tick) in self.ticks.iter().enumerate() {
-            let step = self.offset(tick, now) + steps as i64 - 1;
-            if let Ok(step @ 0..T_MAX) = usize::try_from(step) {
-                held[step] = Some(index);
-            }
-        }
-        for (step, tick_index) in held[..steps].iter().enumerate() {
-            let Some(tick_index) = *tick_index else {
-                let back = (steps - 1 - step) as u64 * self.config.sample_period_ns;
-                group.timestamps_ns[step] = now.saturating_sub(back);
+        for step in 0..steps {
+            let k = steps - 1 - step;
+            let Some(tick) = self.grid[k].map(|index| &self.ticks[index]) else {
+                group.timestamps_ns[step] =
+                    now.saturating_sub(self.config.sample_period_ns.saturating_mul(k as u64));
                 continue;
             };
-            let tick = &self.ticks[tick_index];
             group.timestamps_ns[step] = tick.timestamp_ns;
-            for (node, &id) in node_ids.iter().enumerate() {
-                let Some(o) = tick.objects.iter().find(|o| o.id == id && id != 0) else { continue };
-                if let Some(velocity) = self.velocity(id, tick_index) {
-                    group.states[step][node] =
-                        VehicleState::new(o.position, velocity, o.length, o.width, o.class);
-                }
+            for (node, &id) in node_ids.iter().enumerate().filter(|(_, &id)| id != 0) {
+                let (Some(o), Some(velocity)) = (object(&tick.objects, id), self.velocity(id, k)) else {
+                    continue;
+                };
+                group.states[step][node] =
+                    VehicleState::new(o.position, velocity, o.length, o.width, o.class);
             }
         }
-        Some(group)
+        Ok(group)
     }
 
-    /// The velocity of object `id` at tick `index`, estimated from its positions at that tick
-    /// and the earlier ones inside the estimator's window (`lanecast_vocab::kinematics`).
-    fn velocity(&self, id: u64, index: usize) -> Option<[f32; 2]> {
-        let now = self.ticks.get(index)?.timestamp_ns;
-        let first = 1 - kinematics::WINDOW as i64;
-        let mut points: Vec<(i64, [f32; 2])> = self
-            .ticks
-            .range(..=index)
+    /// The velocity of object `id` at grid step `k`, estimated from its positions at that step
+    /// and the older ones inside the estimator's window (`lanecast_vocab::kinematics`).
+    fn velocity(&self, id: u64, k: usize) -> Option<[f32; 2]> {
+        let points: Vec<(i64, [f32; 2])> = (k..(k + kinematics::WINDOW).min(GRID))
             .rev()
-            .map(|t| (self.offset(t, now), t))
-            .take_while(|&(k, _)| k >= first)
-            .filter_map(|(k, t)| Some((k, t.objects.iter().find(|o| o.id == id)?.position)))
+            .filter_map(|j| {
+                let tick = &self.ticks[self.grid[j]?];
+                Some((k as i64 - j as i64, object(&tick.objects, id)?.position))
+            })
             .collect();
-        points.reverse();
         kinematics::velocity_at(0, &points, self.config.sample_period_ns as f32 / 1e9)
     }
 }
 
-/// Signed whole sample periods from `now` back to `then` (0 or negative), rounded.
-fn steps_between(then: u64, now: u64, period: u64) -> i64 {
-    let delta = i128::from(then) - i128::from(now);
-    let period = i128::from(period);
-    let rounded = (2 * delta + delta.signum() * period) / (2 * period);
-    i64::try_from(rounded).unwrap_or(i64::MIN)
+/// The object with track id `id` among `objects`, sorted by id.
+fn object(objects: &[TrackedObject], id: u64) -> Option<&TrackedObject> {
+    objects.binary_search_by_key(&id, |o| o.id).ok().map(|i| &objects[i])
 }
 
 /// Slot assignment at one tick: the neighbour rule of `lanecast_vocab::neighbours`, the same
 /// one the training samples are made with, keyed (and tie-broken) by track id.
 pub fn assign_slots(target: &TrackedObject, objects: &[TrackedObject], max_range_m: f32) -> [u64; N_NODES] {
+    // A lane too far from the target's for an i32 offset is no neighbour lane.
     let candidates: Vec<Candidate<u64>> = objects
         .iter()
         .filter(|o| o.id != target.id && o.id != 0)
-        .map(|o| Candidate {
-            key: o.id,
-            lane_offset: o.lane - target.lane,
-            dx: o.position[0] - target.position[0],
-            length: o.length,
+        .filter_map(|o| {
+            Some(Candidate {
+                key: o.id,
+                lane_offset: o.lane.checked_sub(target.lane)?,
+                dx: o.position[0] - target.position[0],
+                length: o.length,
+            })
         })
         .collect();
     let mut ids = neighbours::assign_slots(target.length, &candidates, max_range_m).map(|k| k.unwrap_or(0));
@@ -333,7 +349,7 @@ mod tests {
     fn objects_seen_once_are_not_confirmed() {
         let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 2, ..Default::default() });
         push(&mut fb, 0, &[car(1, 0.0, 0)]);
-        assert!(fb.build(1, 0, 0).is_none(), "one observation: no velocity, no target");
+        assert_eq!(fb.build(1, 0, 0), Err(TargetError::NotConfirmed(1)), "one observation: no velocity");
         // Vehicle 2 appears at the current tick: seen once, so it fills no slot yet.
         push(&mut fb, 200_000_000, &[car(1, 6.0, 0), car(2, 30.0, 0)]);
         let g = fb.build(1, 0, 0).expect("target confirmed at the second tick");
@@ -363,7 +379,7 @@ mod tests {
         assert_eq!(g.node_ids[slot::PRECEDING], 2);
         // The preceding slot's history is vehicle 2's, from when it was still in the right lane.
         assert_eq!(g.states[0][slot::PRECEDING].position, [20.0, -3.5]);
-        assert!(fb.build(99, 0, 0).is_none());
+        assert_eq!(fb.build(99, 0, 0), Err(TargetError::NotSeen(99)));
     }
 
     #[test]
@@ -381,8 +397,8 @@ mod tests {
         assert_eq!(g.states[3][0].position[0], 60.0);
         assert!((g.states[3][0].velocity[0] - 30.0).abs() < 1e-3);
 
-        // Jitter of up to 40 ms keeps each tick on its step; a tick 50 ms after the last
-        // replaces it.
+        // Jitter of up to 40 ms keeps each tick on its step; a tick 50 ms after the last ends
+        // the grid, and the one before it is passed over.
         let mut fb = FrameBuilder::new(FrameBuilderConfig { history_len: 3, ..Default::default() });
         for (k, jitter) in [0i64, 40, -40, 30, -20, 40, 0].into_iter().enumerate() {
             let t = (k as i64 * 200 + jitter) as u64 * 1_000_000;
@@ -393,6 +409,57 @@ mod tests {
         let g = fb.build(1, 0, 0).expect("target");
         assert_eq!(&g.timestamps_ns[..3], &[780_000_000, 1_040_000_000, 1_250_000_000]);
         assert_eq!(g.states[2][0].position[0], 99.0);
+    }
+
+    /// A car at 30 m/s seen by a tracker ticking every `period_ms`, `jitter_ms` off its grid.
+    fn tracked(period_ms: u64, jitter_ms: impl Fn(u64) -> i64, seconds: u64) -> FrameBuilder {
+        let mut fb = FrameBuilder::new(FrameBuilderConfig::default());
+        for k in 0..=seconds * 1000 / period_ms {
+            let t_ms = (k * period_ms) as i64 + jitter_ms(k);
+            push(&mut fb, t_ms as u64 * 1_000_000, &[car(1, 0.03 * t_ms as f32, 0)]);
+        }
+        fb
+    }
+
+    /// A tracker faster than the model's 5 Hz (NGSIM's 10 Hz, a camera's 25 Hz) gives the
+    /// positions a 5 Hz one would, at whole sample periods back from the newest tick: 25 Hz ticks
+    /// once replaced each other and no group was built, and at 10 Hz every step was 0.1 s late.
+    #[test]
+    fn fast_trackers_give_the_groups_of_the_model_rate() {
+        let at_5_hz = tracked(200, |_| 0, 5).build(1, 0, 0).expect("target");
+        for hz in [10, 20, 25, 50] {
+            let fb = tracked(1000 / hz, |_| 0, 5);
+            assert!(fb.is_full(), "{hz} Hz");
+            let g = fb.build(1, 0, 0).expect("target");
+            assert_eq!(g.timestamps_ns, at_5_hz.timestamps_ns, "{hz} Hz");
+            for step in 0..16 {
+                let (s, want) = (g.states[step][0], at_5_hz.states[step][0]);
+                assert!((s.position[0] - want.position[0]).abs() < 1e-4, "{hz} Hz, step {step}");
+                assert!((s.velocity[0] - 30.0).abs() < 1e-3, "{hz} Hz, step {step}: {:?}", s.velocity);
+            }
+        }
+    }
+
+    /// Each grid step takes the tick nearest its time, so a 5 Hz tracker 60 ms late at one
+    /// step and 60 ms early at the next keeps both: the late tick once gave way to the early one.
+    #[test]
+    fn jittered_ticks_each_keep_their_step() {
+        let fb = tracked(200, |k| [0, 0, 60, -60][k as usize % 4], 5);
+        assert!(fb.is_full());
+        let g = fb.build(1, 0, 0).expect("target");
+        assert!((0..16).all(|step| g.states[step][0].is_present()));
+        assert_eq!(g.timestamps_ns[13] - g.timestamps_ns[12], 80_000_000, "the 60 ms late and early ticks");
+    }
+
+    /// A lane far from the target's (a tracker's "unknown" marker) is no neighbour lane: the
+    /// lane offset once overflowed and panicked.
+    #[test]
+    fn far_lanes_are_no_neighbours() {
+        for (target_lane, far) in [(1, i32::MIN), (0, i32::MIN), (-1, i32::MAX)] {
+            let t = car(1, 0.0, target_lane);
+            let ids = assign_slots(&t, &[t, TrackedObject { lane: far, ..car(2, 10.0, 0) }], 100.0);
+            assert_eq!(ids, [1, 0, 0, 0, 0, 0, 0, 0, 0], "lanes {target_lane} and {far}");
+        }
     }
 
     #[test]

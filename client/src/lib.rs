@@ -26,7 +26,7 @@ mod status;
 pub use client::{Client, ResponseView, Ticket};
 pub use config::ClientConfig;
 pub use error::{ClientError, Iceoryx2Error, Unserved};
-pub use frame::{FrameBuilder, FrameBuilderConfig, FrameError, TrackedObject};
+pub use frame::{FrameBuilder, FrameBuilderConfig, FrameError, TargetError, TrackedObject};
 pub use lanecast_schema as schema;
 pub use lanecast_schema::protocol;
 pub use protocol::{DaemonStatus, WaitStrategy};

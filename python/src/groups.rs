@@ -285,24 +285,20 @@ impl FrameBuilder {
     }
 
     /// The groups of `target_ids` over the held history; a target not seen at the current
-    /// tick raises `GroupError`.
+    /// tick, or seen there only (no velocity yet), raises `GroupError`.
     #[pyo3(signature = (target_ids, stream_id=0, sequence=0))]
     fn build(&self, py: Python<'_>, target_ids: Vec<u64>, stream_id: u64, sequence: u64) -> PyResult<Groups> {
         let groups = target_ids
             .iter()
-            .map(|&id| {
-                self.inner
-                    .build(id, stream_id, sequence)
-                    .ok_or_else(|| group_error(py, format!("target {id} is not seen at the current tick")))
-            })
+            .map(|&id| self.inner.build(id, stream_id, sequence).map_err(|e| group_error(py, e)))
             .collect::<PyResult<Vec<_>>>()?;
         Ok(Groups { groups })
     }
 
     /// Track ids of the 9 slots at the current tick (0 for empty), or None if the target is
-    /// not seen.
+    /// not seen there or has no velocity yet.
     fn assign_slots(&self, target_id: u64) -> Option<[u64; N_NODES]> {
-        self.inner.assign_slots(target_id)
+        self.inner.assign_slots(target_id).ok()
     }
 
     /// Whether a full history is held.

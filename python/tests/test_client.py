@@ -100,7 +100,7 @@ def test_the_frame_builder_makes_groups_the_daemon_accepts(daemon):
     p = lanecast.Client(daemon.service).predict(groups)
     assert p.ok.all(), p.errors
     assert p.target_id.tolist() == [1, 2] and p.stream_id.tolist() == [5, 5]
-    with pytest.raises(lanecast.GroupError, match="target 99 is not seen"):
+    with pytest.raises(lanecast.GroupError, match="target 99 is not in the current tick"):
         fb.build([99])
 
 

@@ -43,7 +43,7 @@ pub fn assign_slots<K: Copy + Ord>(
     range: f32,
 ) -> [Option<K>; N_NODES] {
     let mut best: [Option<(f32, K)>; N_NODES] = [None; N_NODES];
-    let near = |c: &&Candidate<K>| c.lane_offset.abs() <= 1 && c.dx.abs() <= range;
+    let near = |c: &&Candidate<K>| c.lane_offset.unsigned_abs() <= 1 && c.dx.abs() <= range;
     for offset in [-1, 1] {
         let alongside = candidates
             .iter()

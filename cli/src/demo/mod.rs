@@ -228,7 +228,7 @@ impl<'a> Demo<'a> {
                 stream::rotate_pick(&eligible, tick, per_road.min(room))
             };
             for id in picked {
-                groups.extend(builder.build(id, u64::from(road), tick));
+                groups.extend(builder.build(id, u64::from(road), tick).ok());
             }
         }
         Ok(groups)
