@@ -94,13 +94,20 @@ pub struct FrameBuilder {
     ticks: VecDeque<Tick>,
     /// For each grid step back from the newest tick (0 is the newest), the index of its tick.
     grid: [Option<usize>; GRID],
+    /// The objects of the newest tick that have a velocity there: the slot candidates.
+    confirmed: Vec<TrackedObject>,
 }
 
 impl FrameBuilder {
     pub fn new(mut config: FrameBuilderConfig) -> Self {
         config.history_len = config.history_len.clamp(1, T_MAX);
         config.sample_period_ns = config.sample_period_ns.max(1);
-        Self { config, ticks: VecDeque::with_capacity(Self::steps(&config)), grid: [None; GRID] }
+        Self {
+            config,
+            ticks: VecDeque::with_capacity(Self::steps(&config)),
+            grid: [None; GRID],
+            confirmed: Vec::new(),
+        }
     }
 
     /// Grid steps kept: the history and the `kinematics::WINDOW - 1` before its first step,
@@ -130,6 +137,8 @@ impl FrameBuilder {
             self.ticks.pop_front();
         }
         self.place_on_grid();
+        let newest = &self.ticks[self.ticks.len() - 1].objects;
+        self.confirmed = newest.iter().filter(|o| self.velocity(o.id, 0).is_some()).copied().collect();
         Ok(())
     }
 
@@ -177,18 +186,20 @@ impl FrameBuilder {
     pub fn clear(&mut self) {
         self.ticks.clear();
         self.grid = [None; GRID];
+        self.confirmed.clear();
     }
 
     /// Track ids chosen for the 9 nodes at the current tick (0 for an empty slot).
     pub fn assign_slots(&self, target_id: u64) -> Result<[u64; N_NODES], TargetError> {
-        let now = &self.ticks.back().ok_or(TargetError::NotSeen(target_id))?.objects;
-        let target = object(now, target_id).ok_or(TargetError::NotSeen(target_id))?;
-        let confirmed: Vec<TrackedObject> =
-            now.iter().filter(|o| self.velocity(o.id, 0).is_some()).copied().collect();
-        if !confirmed.iter().any(|o| o.id == target_id) {
-            return Err(TargetError::NotConfirmed(target_id));
-        }
-        Ok(assign_slots(target, &confirmed, self.config.max_range_m))
+        let Some(target) = object(&self.confirmed, target_id) else {
+            let seen = self.ticks.back().is_some_and(|t| object(&t.objects, target_id).is_some());
+            return Err(if seen {
+                TargetError::NotConfirmed(target_id)
+            } else {
+                TargetError::NotSeen(target_id)
+            });
+        };
+        Ok(assign_slots(target, &self.confirmed, self.config.max_range_m))
     }
 
     /// The group of `target_id` over the history, oldest first, one step per sample period
