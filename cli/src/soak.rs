@@ -149,7 +149,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.minutes * 60.0
     );
     let kept_files = matches!((report.daemon_before, after), (Some(b), Some(a)) if a.shm_files > b.shm_files);
-    anyhow::ensure!(report.nothing_lost(), "{} of {} requests lost", report.lost, report.total.sent);
+    let first = report.first_failure.as_ref().map_or(String::new(), |e| format!("; the first: {e}"));
+    anyhow::ensure!(report.nothing_lost(), "{} of {} requests lost{first}", report.lost, report.total.sent);
     anyhow::ensure!(!kept_files, "the daemon holds more shared-memory files than before the load");
     Ok(())
 }

@@ -125,6 +125,23 @@ fn negative_speed_is_refused_with_a_message() {
     assert!(stderr.contains("invalid value '-1' for '--speed <SPEED>': -1 is not allowed"), "{stderr}");
 }
 
+/// A soak with more clients than the daemon takes fails and says why: it reported "238 of 480
+/// requests lost" and, in the table, 238 "other".
+#[test]
+fn a_soak_says_why_requests_failed() {
+    let service = format!("lcsoak-full-{}", std::process::id());
+    let output = Command::new(env!("CARGO_BIN_EXE_lanecast"))
+        .args(["soak", "--minutes", "0.05", "--clients", "3", "--rate", "10", "--groups", "1"])
+        .args(["--service", &service, "--daemon", lanecastd().to_str().unwrap()])
+        .arg("--daemon-arg=--max-clients=2")
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(stderr.contains("requests lost; the first: ") && stderr.contains("--max-clients"), "{stderr}");
+}
+
 /// Ctrl-C stops `lanecast soak` at once, while it waits for the daemon it started as during the
 /// load, and it exits non-zero, stopping that daemon. A Ctrl-C during the daemon's start-up was
 /// once forgotten, and the soak ran its full time.

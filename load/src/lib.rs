@@ -77,10 +77,13 @@ struct Tally {
     accepted_ns: Vec<u64>,
     /// Answered requests with some groups `ok` and some not (computed in part, then shed).
     partial: u64,
+    /// The message of the first failed request: the counts say how many, this says why.
+    first_failure: Option<String>,
 }
 
 impl Tally {
     fn fail(&mut self, e: &ClientError) {
+        self.first_failure.get_or_insert_with(|| e.to_string());
         let f = &mut self.failures;
         match e {
             ClientError::Timeout { .. } => f.timeout += 1,
@@ -170,9 +173,11 @@ pub fn run_until(
         crossed += t.join().unwrap_or(1);
     }
     let cpu = CpuClock::now(daemon_pid).since(&first_clock);
+    let first_failure = total.first_failure.take();
     let summary = Row::new(0, Instant::now().saturating_duration_since(start), &mut total, daemon_pid, cpu);
     let mut report = Report::new(config, rows, summary, crossed, first);
     report.interrupted = stopping.load(Ordering::Relaxed);
+    report.first_failure = first_failure;
     report
 }
 
@@ -186,6 +191,9 @@ fn merge(total: &mut Tally, t: Tally) {
     total.latencies_ns.extend(t.latencies_ns);
     total.accepted_ns.extend(t.accepted_ns);
     total.partial += t.partial;
+    if total.first_failure.is_none() {
+        total.first_failure = t.first_failure;
+    }
 }
 
 struct InFlight {

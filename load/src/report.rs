@@ -190,6 +190,8 @@ pub struct Report {
     pub peak_rss_kb: Option<u64>,
     /// Stopped before the configured duration (Ctrl-C): the report covers the time until then.
     pub interrupted: bool,
+    /// Why the first failed request failed (the client's error), if one did.
+    pub first_failure: Option<String>,
 }
 
 impl Report {
@@ -227,6 +229,7 @@ impl Report {
             rss_drift_after_warmup_kb: drift(|s| s.rss_kb),
             rss_anon_drift_after_warmup_kb: drift(|s| s.rss_anon_kb),
             interrupted: false,
+            first_failure: None,
             daemon_before: before,
             rows,
             total,

@@ -36,10 +36,11 @@ fn open_loop_clients_lose_nothing() {
     assert_eq!(report.total.failed.crossed, 0, "answers crossed between requests or clients");
     assert!(
         report.nothing_lost(),
-        "{} of {} requests lost: {:?}",
+        "{} of {} requests lost: {:?}, the first: {:?}",
         report.lost,
         report.total.sent,
-        report.total.failed
+        report.total.failed,
+        report.first_failure
     );
     let after = daemon.sample_until(|s| s.shm_files <= before.shm_files && s.fds <= before.fds);
     println!("daemon before {before:?}, after {after:?}, peak RSS {:?} kB", report.peak_rss_kb);
