@@ -10,8 +10,8 @@ use pyo3::prelude::*;
 use crate::group_error;
 
 /// An array argument as `T`, cast by numpy from any numeric dtype or nested list, or a
-/// `GroupError` naming it.
-fn array<'py, T: numpy::Element, D: Dimension + 'py>(
+/// `GroupError` naming it. For floats; integers go through [`whole`].
+pub(crate) fn array<'py, T: numpy::Element, D: Dimension + 'py>(
     name: &str,
     a: &Bound<'py, PyAny>,
 ) -> PyResult<PyArrayLike<'py, T, D, AllowTypeChange>>
@@ -19,17 +19,6 @@ where
     for<'a> PyArrayLike<'py, T, D, AllowTypeChange>: FromPyObject<'a, 'py, Error = PyErr>,
 {
     a.extract().map_err(|e: PyErr| not_an_array(a.py(), name, D::NDIM, &e))
-}
-
-/// An array argument as `f32`.
-pub(crate) fn floats<'py, D: Dimension + 'py>(
-    name: &str,
-    a: &Bound<'py, PyAny>,
-) -> PyResult<PyArrayLike<'py, f32, D, AllowTypeChange>>
-where
-    for<'a> PyArrayLike<'py, f32, D, AllowTypeChange>: FromPyObject<'a, 'py, Error = PyErr>,
-{
-    array(name, a)
 }
 
 /// Integer element types of the arguments, with the values they hold.

@@ -9,7 +9,7 @@ use numpy::{AllowTypeChange, IntoPyArray, PyArray4, PyArrayLike3, PyArrayLike4};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
-use crate::args::{check_len, check_shape, floats, period_ns, whole};
+use crate::args::{array, check_len, check_shape, period_ns, whole};
 use crate::{group_error, to_json_text};
 
 /// Default box of a vehicle given without one (a car).
@@ -44,8 +44,8 @@ impl Groups {
         sequences: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let period_ns = period_ns(py, "sample_period_s", sample_period_s)?;
-        let lengths = lengths.map(|a| floats::<Ix2>("lengths", a)).transpose()?;
-        let widths = widths.map(|a| floats::<Ix2>("widths", a)).transpose()?;
+        let lengths = lengths.map(|a| array::<f32, Ix2>("lengths", a)).transpose()?;
+        let widths = widths.map(|a| array::<f32, Ix2>("widths", a)).transpose()?;
         let classes = classes.map(|a| whole::<u8, Ix2>("classes", a)).transpose()?;
         let node_ids = node_ids.map(|a| whole::<u64, Ix2>("node_ids", a)).transpose()?;
         let stream_ids = stream_ids.map(|a| whole::<u64, Ix1>("stream_ids", a)).transpose()?;
@@ -254,10 +254,10 @@ impl FrameBuilder {
             ));
         }
         let ids = whole::<u64, Ix1>("ids", ids)?;
-        let positions = floats::<Ix2>("positions", positions)?;
+        let positions = array::<f32, Ix2>("positions", positions)?;
         let lanes = whole::<i32, Ix1>("lanes", lanes)?;
-        let lengths = lengths.map(|a| floats::<Ix1>("lengths", a)).transpose()?;
-        let widths = widths.map(|a| floats::<Ix1>("widths", a)).transpose()?;
+        let lengths = lengths.map(|a| array::<f32, Ix1>("lengths", a)).transpose()?;
+        let widths = widths.map(|a| array::<f32, Ix1>("widths", a)).transpose()?;
         let classes = classes.map(|a| whole::<u8, Ix1>("classes", a)).transpose()?;
         let ids = ids.as_array();
         let n = ids.len();
