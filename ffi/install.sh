@@ -22,12 +22,12 @@ minor="${minor%%.*}"
 if [ "$major" = 0 ]; then soversion="0.$minor"; else soversion="$major"; fi
 
 cargo build --manifest-path "$root/Cargo.toml" --locked --profile "$profile" -p lanecast-ffi
+target="${CARGO_TARGET_DIR:-$root/target}"
 case "$profile" in
-  dev | test) out="$root/target/debug" ;;
-  bench) out="$root/target/release" ;;
-  *) out="$root/target/$profile" ;;
+  dev | test) out="$target/debug" ;;
+  bench) out="$target/release" ;;
+  *) out="$target/$profile" ;;
 esac
-out="${CARGO_TARGET_DIR:-$out}"
 
 mkdir -p "$prefix/include" "$prefix/lib/pkgconfig" "$prefix/lib/cmake/lanecast"
 prefix="$(cd "$prefix" && pwd)"

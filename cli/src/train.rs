@@ -240,16 +240,19 @@ pub fn report_end(summary: &TrainSummary, opts: &TrainOptions) -> anyhow::Result
             Ok(())
         }
         Some(epoch) => {
-            let saved = match summary.epochs_done {
-                0 => "nothing was saved: no epoch had finished".to_string(),
-                n => format!(
-                    "saved: epoch {} in {out}/{} (weights) and {out}/{} (resume point), {best}",
-                    n - 1,
-                    files::LAST,
-                    files::STATE
+            let (saved, next) = match summary.epochs_done {
+                0 => ("nothing was saved: no epoch had finished".to_string(), "start again without --resume"),
+                n => (
+                    format!(
+                        "saved: epoch {} in {out}/{} (weights) and {out}/{} (resume point), {best}",
+                        n - 1,
+                        files::LAST,
+                        files::STATE
+                    ),
+                    "continue with the same command and --resume",
                 ),
             };
-            anyhow::bail!("interrupted during epoch {epoch}, which is lost; {saved}; continue with the same command and --resume")
+            anyhow::bail!("interrupted during epoch {epoch}, which is lost; {saved}; {next}")
         }
     }
 }

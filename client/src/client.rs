@@ -101,7 +101,7 @@ impl Client {
                 config.max_groups_per_request
             )));
         }
-        let node = create_node(&config)?;
+        let node = create_node(&config.service, config.iceoryx2_config.as_deref())?;
         let conn = Connection::open(&config, &node)?;
         Ok(Self {
             config,

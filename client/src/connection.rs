@@ -2,7 +2,7 @@
 //! the checks that the daemon behind it still serves.
 
 use std::collections::VecDeque;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeBuilder;
@@ -59,11 +59,11 @@ struct Daemon {
     pid: u32,
 }
 
-/// The client's iceoryx2 node, kept across reconnections (creating one costs milliseconds).
-pub(crate) fn create_node(config: &ClientConfig) -> Result<Node<Ipc>, ClientError> {
-    let base = &config.service;
-    let iox = iceoryx2_config(config.iceoryx2_config.as_deref())
-        .map_err(|e| ClientError::BadRequest(e.to_string()))?;
+/// An iceoryx2 node for talking to the daemon of `base` (a client keeps its node across
+/// reconnections: creating one costs milliseconds), with the daemon's iceoryx2 configuration
+/// file if it was given one.
+pub(crate) fn create_node(base: &str, iceoryx2_config_file: Option<&Path>) -> Result<Node<Ipc>, ClientError> {
+    let iox = iceoryx2_config(iceoryx2_config_file).map_err(|e| ClientError::BadRequest(e.to_string()))?;
     NodeBuilder::new()
         .config(&iox)
         .signal_handling_mode(SignalHandlingMode::Disabled)

@@ -2,11 +2,10 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::node::NodeBuilder;
 use iceoryx2::prelude::*;
 
 use crate::error::{ClientError, Unserved};
-use crate::protocol::{iceoryx2_config, reload_service_name, Ipc};
+use crate::protocol::reload_service_name;
 use crate::status::read_status_with;
 
 /// How a reload ended.
@@ -28,12 +27,7 @@ pub fn request_reload(
 ) -> Result<ReloadOutcome, ClientError> {
     let start = Instant::now();
     let before = read_status_with(base, iceoryx2_config_file, timeout)?;
-    let config = iceoryx2_config(iceoryx2_config_file).map_err(|e| ClientError::BadRequest(e.to_string()))?;
-    let node = NodeBuilder::new()
-        .config(&config)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| ClientError::transport("creating the iceoryx2 node", e))?;
+    let node = crate::connection::create_node(base, iceoryx2_config_file)?;
     let name = ServiceName::new(&reload_service_name(base))
         .map_err(|e| ClientError::BadRequest(format!("service name '{base}': {e}")))?;
     let service = node.service_builder(&name).event().open().map_err(|error| ClientError::NoDaemon {

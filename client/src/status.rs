@@ -2,11 +2,10 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::node::NodeBuilder;
 use iceoryx2::prelude::*;
 
 use crate::error::{ClientError, Unserved};
-use crate::protocol::{iceoryx2_config, status_service_name, DaemonStatus, Ipc};
+use crate::protocol::{status_service_name, DaemonStatus};
 
 /// Waits up to `timeout` for a status record of the daemon serving `base`: the readiness probe.
 ///
@@ -31,12 +30,7 @@ pub fn read_status_with(
 ) -> Result<DaemonStatus, ClientError> {
     crate::config::check_service(base)?;
     let no_daemon = |reason: Unserved| ClientError::NoDaemon { service: base.to_string(), reason };
-    let config = iceoryx2_config(iceoryx2_config_file).map_err(|e| ClientError::BadRequest(e.to_string()))?;
-    let node = NodeBuilder::new()
-        .config(&config)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| ClientError::transport("creating the iceoryx2 node", e))?;
+    let node = crate::connection::create_node(base, iceoryx2_config_file)?;
     let _ = node.try_cleanup_dead_nodes();
     let name = ServiceName::new(&status_service_name(base))
         .map_err(|e| ClientError::BadRequest(format!("service name '{base}': {e}")))?;

@@ -118,18 +118,22 @@ fn shared_memory_is_the_daemons_user_only_and_others_are_told_why() {
     if let Ok(meta) = std::fs::metadata(root) {
         assert_eq!(meta.mode() & 0o007, 0, "{} has mode {:o}", root.display(), meta.mode() & 0o777);
     }
-    // Another user (nobody) is refused with a message that says so. Needs root to switch.
+    // Another user (nobody) is refused with a message that says so, when connecting and when
+    // reading the status record (the probe's path once said "NodeCreationFailure::InternalError").
+    // Needs root to switch.
     if std::fs::read_to_string("/proc/self/status").unwrap().lines().any(|l| l.starts_with("Uid:\t0\t")) {
-        let out = Command::new(client_exe!())
-            .args(["connect", &daemon.service])
-            .uid(65534)
-            .gid(65534)
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        println!("as uid 65534: {stdout}");
-        assert!(!out.status.success());
-        assert!(stdout.contains("permission denied") && stdout.contains("uid 65534"), "{stdout}");
+        for mode in ["connect", "status"] {
+            let out = Command::new(client_exe!())
+                .args([mode, &daemon.service])
+                .uid(65534)
+                .gid(65534)
+                .output()
+                .unwrap();
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            println!("{mode} as uid 65534: {stdout}");
+            assert!(!out.status.success());
+            assert!(stdout.contains("permission denied") && stdout.contains("uid 65534"), "{mode}: {stdout}");
+        }
     } else {
         println!("not root: the other-user check needs root to switch users and was not run");
     }

@@ -8,6 +8,8 @@
 //!   all leave at once when stdin closes.
 //! - `connect`: one connection attempt; prints `connected` or `error: ...` (no `ready`), exits
 //!   0 or 1.
+//! - `status`: one read of the status record, as the probe does; prints `status of pid N` or
+//!   `error: ...`, exits 0 or 1.
 
 use std::io::Read;
 use std::time::Duration;
@@ -66,6 +68,13 @@ fn main() {
         }
         "connect" => match Client::connect(ClientConfig::new().service(service)) {
             Ok(_) => println!("connected"),
+            Err(e) => {
+                println!("error: {e}");
+                std::process::exit(1);
+            }
+        },
+        "status" => match lanecast_client::read_status(service, TIMEOUT) {
+            Ok(s) => println!("status of pid {}", s.pid),
             Err(e) => {
                 println!("error: {e}");
                 std::process::exit(1);
