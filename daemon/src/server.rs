@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use iceoryx2_bb_posix::signal::SignalHandler;
 use lanecast_schema::protocol::{iceoryx2_config, DaemonStatus, WaitStrategy};
 use lanecast_schema::{Prediction, ResponseHeader, ResponseStatus, Status, Timing, PROTOCOL_VERSION};
-use tracing::{debug_span, info};
+use tracing::{debug, info};
 
 use crate::admission::{self, Candidate, ClientLoad, Pressure, Take};
 use crate::alloc_audit::{self, Scope};
@@ -302,12 +302,10 @@ impl Server {
         let mv = self.engine.model_version();
         let start = Instant::now();
         let groups = self.scratch.batch.len();
-        let result = {
-            let _span = debug_span!("forward", groups).entered();
-            let queue = &self.queue;
-            self.engine.predict_batch(self.scratch.batch.iter().map(|q| queue.group(q.copy)))
-        };
+        let queue = &self.queue;
+        let result = self.engine.predict_batch(self.scratch.batch.iter().map(|q| queue.group(q.copy)));
         let compute_ns = start.elapsed().as_nanos() as u64;
+        debug!(groups, compute_us = compute_ns / 1000, "forward pass");
         self.stats.record_compute(compute_ns);
         self.stats.status.batches += 1;
         let cost = compute_ns as f64 / groups as f64;

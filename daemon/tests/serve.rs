@@ -6,7 +6,8 @@
 
 mod common;
 
-use std::process::Command;
+use std::io::Read;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use common::{predict_eventually, sample_group, unique_service, Daemon, Rng};
@@ -191,6 +192,27 @@ fn too_many_groups_is_rejected_as_a_whole() {
         other => panic!("expected a rejection, got {other:?}"),
     }
     assert_eq!(client.predict(&groups[..4], TIMEOUT).unwrap().len(), 4);
+}
+
+/// `RUST_LOG=lanecastd=debug` logs each forward pass, as daemon/README.md says (it once opened
+/// a span with no event in it, and nothing was logged).
+#[test]
+fn debug_logging_shows_each_forward_pass() {
+    let service = unique_service("debug");
+    let child = Command::new(env!("CARGO_BIN_EXE_lanecastd"))
+        .args(["--service", &service, "--wait", "block"])
+        .env("RUST_LOG", "lanecastd=debug")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut daemon = Daemon { child, service };
+    daemon.wait_ready();
+    predict_eventually(&mut daemon.client(), &[sample_group(1, 0, 0)]);
+    assert!(daemon.terminate().success());
+    let mut stderr = String::new();
+    daemon.child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    assert!(stderr.contains("forward pass groups=1 compute_us="), "{stderr}");
 }
 
 /// SIGTERM stops the daemon cleanly (exit status 0) and frees the name for the next one.
