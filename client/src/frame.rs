@@ -73,7 +73,7 @@ pub enum TargetError {
     #[error("target {0} is not in the current tick")]
     NotSeen(u64),
     #[error(
-        "target {0} has no velocity yet: it needs a second sighting within the last {window} sample periods",
+        "target {0} has no velocity yet: of the ticks nearest each of the last {window} sample periods, only the newest shows it",
         window = kinematics::WINDOW
     )]
     NotConfirmed(u64),
@@ -153,15 +153,28 @@ impl FrameBuilder {
     fn place_on_grid(&mut self) {
         self.grid = [None; GRID];
         let Some(now) = self.ticks.back().map(|t| t.timestamp_ns) else { return };
-        let period = u128::from(self.config.sample_period_ns);
-        let mut nearest = [u128::MAX; GRID];
-        // Newest first, so that of two ticks as near the later one stays.
-        for (index, tick) in self.ticks.iter().enumerate().rev() {
-            let k = self.step_of(tick, now);
-            let off = u128::from(now - tick.timestamp_ns).abs_diff(k as u128 * period);
-            if k < GRID && off < nearest[k] {
-                (nearest[k], self.grid[k]) = (off, Some(index));
-            }
+        for k in 0..Self::steps(&self.config) {
+            self.grid[k] = self.nearest(k, now);
+        }
+    }
+
+    /// The index of the tick nearest grid step `k` of a grid ending at `now`, among the ticks of
+    /// that step; the later one on a tie. Binary searches, so that a push costs the same at any
+    /// tracker rate (a scan of every tick held made a 10 kHz feed 14 times slower than real time).
+    fn nearest(&self, k: usize, now: u64) -> Option<usize> {
+        let at = k as u128 * u128::from(self.config.sample_period_ns);
+        let back = |t: &Tick| u128::from(now - t.timestamp_ns);
+        let in_step = |i: usize| self.ticks.get(i).is_some_and(|t| self.step_of(t, now) == k);
+        // Ticks are oldest first: a step's ticks are contiguous, and `back` falls through them.
+        let first_not_older = self.ticks.partition_point(|t| {
+            let s = self.step_of(t, now);
+            s > k || (s == k && back(t) > at)
+        });
+        let older = first_not_older.checked_sub(1).filter(|&i| in_step(i));
+        let newer = Some(first_not_older).filter(|&i| in_step(i));
+        match (older, newer) {
+            (Some(o), Some(n)) if back(&self.ticks[o]) - at < at - back(&self.ticks[n]) => Some(o),
+            (o, n) => n.or(o),
         }
     }
 
@@ -438,7 +451,7 @@ mod tests {
     #[test]
     fn fast_trackers_give_the_groups_of_the_model_rate() {
         let at_5_hz = tracked(200, |_| 0, 5).build(1, 0, 0).expect("target");
-        for hz in [10, 20, 25, 50] {
+        for hz in [10, 20, 25, 50, 1000] {
             let fb = tracked(1000 / hz, |_| 0, 5);
             assert!(fb.is_full(), "{hz} Hz");
             let g = fb.build(1, 0, 0).expect("target");

@@ -250,7 +250,9 @@ impl FrameBuilder {
         if !(0.0..u64::MAX as f64).contains(&timestamp_ns) {
             return Err(group_error(
                 py,
-                format!("timestamp_s = {timestamp_s}: give a finite time of at least 0 s"),
+                format!(
+                    "timestamp_s = {timestamp_s}: give a finite time from 0 to 2^64 ns (about 584 years)"
+                ),
             ));
         }
         let ids = whole::<u64, Ix1>("ids", ids)?;
